@@ -1,0 +1,262 @@
+"""Collision verdicts: the exact pybullet checker (the one truth) and a fast sphere checker.
+
+:class:`ExactChecker` builds a pybullet DIRECT world from a scene: the Panda from
+its URDF with the scene's finger opening and the obstacles as primitive shapes.
+A configuration is valid when it is within the joint limits, no link penetrates
+an obstacle and no two links that are not joined penetrate each other. A path is
+valid when every configuration on it is, sampled densely (max joint step 0.01 rad).
+
+:class:`SphereChecker` is the planner's batched stand-in: robot spheres
+(:mod:`gpd_viz.robot`) against the obstacles' exact signed distances
+(:mod:`gpd_viz.geometry`). The spheres cover the collision meshes, so it errs on
+the safe side: what it calls free is free under pybullet too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ._silence import import_pybullet
+from .geometry import Shapes, sphere_signed_distance
+from .robot import ARM_JOINTS, Robot
+from .scene import Box, Cylinder, Scene, Sphere
+
+MAX_STEP = 0.01  # rad: the densest joint step between checked configurations
+LIMIT_TOL = 1e-6  # rad: float rounding allowed at the joint limits
+SELF_GAP = 2  # links this many joints apart or more are checked against each other
+SELF_OVERLAP = 0.1  # sphere pairs overlapping this often in random configurations are neighbours
+
+
+def scene_shapes(scene: Scene, dtype: torch.dtype = torch.float32, device=None) -> tuple[Shapes, list[str]]:
+    """The scene's obstacles as :class:`Shapes`, and their names in Shapes order."""
+    boxes = [o for o in scene.obstacles if isinstance(o, Box)]
+    cylinders = [o for o in scene.obstacles if isinstance(o, Cylinder)]
+    spheres = [o for o in scene.obstacles if isinstance(o, Sphere)]
+    shapes = Shapes.build(
+        boxes=[(o.position, o.quaternion_xyzw, o.size) for o in boxes],
+        cylinders=[(o.position, o.quaternion_xyzw, o.radius, o.height) for o in cylinders],
+        spheres=[(o.position, o.radius) for o in spheres],
+        dtype=dtype, device=device,
+    )
+    return shapes, [o.name for o in (*boxes, *cylinders, *spheres)]
+
+
+def densify(path: np.ndarray, max_step: float = MAX_STEP) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation of a joint path (H, 7) so no joint moves more than ``max_step``
+    between samples. Returns the samples (K, 7) and, for each, the index of the path
+    segment it lies on (the waypoint it starts from)."""
+    path = np.asarray(path, dtype=np.float64)
+    if path.ndim != 2 or path.shape[1] != 7 or len(path) == 0:
+        raise ValueError(f"a path must have shape (H, 7), got {path.shape}")
+    if len(path) == 1:
+        return path.copy(), np.zeros(1, dtype=np.int64)
+    # the 1e-9 keeps float noise (0.3 / 0.01 = 30.000000000000004) from adding a step
+    steps = np.maximum(np.ceil(np.abs(np.diff(path, axis=0)).max(axis=1) / max_step - 1e-9), 1).astype(np.int64)
+    segment = np.repeat(np.arange(len(steps)), steps)
+    offsets = np.arange(len(segment)) - np.repeat(np.cumsum(steps) - steps, steps)
+    frac = (offsets / steps[segment])[:, None]
+    samples = path[segment] + frac * (path[segment + 1] - path[segment])
+    return np.concatenate([samples, path[-1:]]), np.concatenate([segment, [len(steps) - 1]])
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The exact checker's judgement of a path."""
+
+    valid: bool
+    reason: str | None = None  # why the first bad configuration is bad
+    waypoint: int | None = None  # path segment (start waypoint) where it lies
+    config: tuple[float, ...] | None = None  # the first bad configuration
+    checked: int = 0  # configurations checked
+
+
+class ExactChecker:
+    """pybullet's mesh collision check of the Panda in one scene. Close it, or use ``with``."""
+
+    def __init__(self, scene: Scene, robot: Robot | None = None):
+        pb = import_pybullet()
+        self._pb = pb
+        self.robot = robot or Robot(scene.robot.urdf, scene.robot.finger_opening)
+        self._lower = self.robot.lower.double().cpu().numpy()
+        self._upper = self.robot.upper.double().cpu().numpy()
+        self.client = pb.connect(pb.DIRECT)
+        c = self.client
+        self.body = pb.loadURDF(str(self.robot.urdf), useFixedBase=True, flags=pb.URDF_USE_SELF_COLLISION,
+                                physicsClientId=c)
+        self._link_names = {-1: pb.getBodyInfo(self.body, physicsClientId=c)[0].decode()}
+        parents, joints = {}, {}
+        for j in range(pb.getNumJoints(self.body, physicsClientId=c)):
+            info = pb.getJointInfo(self.body, j, physicsClientId=c)
+            self._link_names[j] = info[12].decode()
+            parents[j] = info[16]
+            joints[info[1].decode()] = j
+        self._arm = [joints[name] for name in ARM_JOINTS]
+        for name in ("panda_finger_joint1", "panda_finger_joint2"):
+            if name in joints:
+                pb.resetJointState(self.body, joints[name], scene.robot.finger_opening, physicsClientId=c)
+        self._disable_adjacent(parents)
+        self._obstacles: dict[int, str] = {}
+        for o in scene.obstacles:
+            self._obstacles[self._add_obstacle(o)] = o.name
+
+    def _disable_adjacent(self, parents: dict[int, int]) -> None:
+        """Links joined to each other (ignoring links without geometry) always touch: skip them."""
+        pb, c = self._pb, self.client
+        has_geometry = {link for link in self._link_names if pb.getCollisionShapeData(self.body, link, physicsClientId=c)}
+
+        def geometric_parent(link: int) -> int | None:
+            link = parents.get(link, None) if link >= 0 else None
+            while link is not None and link not in has_geometry:
+                link = parents.get(link) if link >= 0 else None
+            return link
+
+        for link in has_geometry:
+            parent = geometric_parent(link)
+            if parent is not None:
+                pb.setCollisionFilterPair(self.body, self.body, link, parent, 0, physicsClientId=c)
+
+    def _add_obstacle(self, o) -> int:
+        pb, c = self._pb, self.client
+        if isinstance(o, Box):
+            shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[s / 2 for s in o.size], physicsClientId=c)
+        elif isinstance(o, Cylinder):
+            shape = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius, height=o.height, physicsClientId=c)
+        else:
+            shape = pb.createCollisionShape(pb.GEOM_SPHERE, radius=o.radius, physicsClientId=c)
+        return pb.createMultiBody(0, shape, basePosition=o.position, baseOrientation=o.quaternion_xyzw,
+                                  physicsClientId=c)
+
+    def close(self) -> None:
+        if self.client is not None:
+            self._pb.disconnect(self.client)
+            self.client = None
+
+    def __enter__(self) -> ExactChecker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: pybullet may already be gone
+            pass
+
+    # ------------------------------------------------------------------ verdicts
+
+    def limit_violation(self, q) -> str | None:
+        q = np.asarray(q, dtype=np.float64)
+        if not np.isfinite(q).all():
+            return "joint values are not finite"
+        for i in range(7):
+            if q[i] < self._lower[i] - LIMIT_TOL or q[i] > self._upper[i] + LIMIT_TOL:
+                return (f"joint limit: {ARM_JOINTS[i]} = {q[i]:.4f} outside "
+                        f"[{self._lower[i]:.4f}, {self._upper[i]:.4f}]")
+        return None
+
+    def collision(self, q) -> str | None:
+        """Why configuration q (7,) collides, or None if it does not. Limits are not checked."""
+        pb, c, body = self._pb, self.client, self.body
+        for j, value in zip(self._arm, q):
+            pb.resetJointState(body, j, float(value), physicsClientId=c)
+        pb.performCollisionDetection(physicsClientId=c)
+        for contact in pb.getContactPoints(physicsClientId=c):
+            if contact[8] >= 0:  # within the contact threshold but not touching
+                continue
+            a, b, link_a, link_b = contact[1], contact[2], contact[3], contact[4]
+            if a == body and b == body:
+                names = sorted((self._link_names[link_a], self._link_names[link_b]))
+                return f"self-collision: {names[0]} with {names[1]} ({-contact[8] * 1000:.1f} mm deep)"
+            if a == body or b == body:
+                link, other = (link_a, b) if a == body else (link_b, a)
+                return (f"{self._link_names[link]} collides with obstacle '{self._obstacles[other]}' "
+                        f"({-contact[8] * 1000:.1f} mm deep)")
+        return None
+
+    def config_problem(self, q) -> str | None:
+        """Why configuration q (7,) is invalid (limits, then collisions), or None if valid."""
+        return self.limit_violation(q) or self.collision(q)
+
+    def check_path(self, path, max_step: float = MAX_STEP) -> Verdict:
+        """Judge a joint path (H, 7): limits and collisions, densely interpolated."""
+        samples, segment = densify(path, max_step)
+        for k, q in enumerate(samples):
+            problem = self.config_problem(q)
+            if problem:
+                return Verdict(False, problem, int(segment[k]), tuple(float(v) for v in q), k + 1)
+        return Verdict(True, checked=len(samples))
+
+
+class SphereChecker:
+    """Batched collision check with the robot's spheres: torch, differentiable, any device.
+
+    ``margin`` inflates every sphere (metres): positive values keep planners away from
+    obstacles, and the check stays conservative with any margin >= 0.
+    """
+
+    def __init__(self, scene: Scene, robot: Robot, margin: float = 0.0):
+        self.robot = robot
+        self.shapes, self.obstacle_names = scene_shapes(scene, robot.dtype, robot.device)
+        self.margin = margin
+        self._self_pairs = self_collision_pairs(robot)
+
+    def obstacle_distance(self, q: torch.Tensor) -> torch.Tensor:
+        """(..., 7) -> (..., S, O) signed distance of every robot sphere to every obstacle."""
+        centers = self.robot.spheres(q)
+        return sphere_signed_distance(self.shapes, centers, self.robot.sphere_radii + self.margin)
+
+    def self_distance(self, q: torch.Tensor) -> torch.Tensor:
+        """(..., 7) -> (..., P) signed distance between the sphere pairs of links that can meet."""
+        centers = self.robot.spheres(q)
+        i, j = self._self_pairs
+        gap = (centers[..., i, :] - centers[..., j, :]).norm(dim=-1)
+        return gap - self.robot.sphere_radii[i] - self.robot.sphere_radii[j] - 2 * self.margin
+
+    def in_collision(self, q: torch.Tensor, self_collision: bool = True) -> torch.Tensor:
+        """(..., 7) -> (...) bool: some sphere touches an obstacle (or, optionally, another link)."""
+        with torch.no_grad():
+            hit = torch.zeros(q.shape[:-1], dtype=torch.bool, device=q.device)
+            if self.shapes.count:
+                hit |= (self.obstacle_distance(q) < 0).flatten(-2).any(-1)
+            if self_collision:
+                hit |= (self.self_distance(q) < 0).any(-1)
+            return hit
+
+    def valid(self, q: torch.Tensor) -> torch.Tensor:
+        """(..., 7) -> (...) bool: within limits and collision-free under the sphere model."""
+        return self.robot.within_limits(q, LIMIT_TOL) & ~self.in_collision(q)
+
+
+def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sphere index pairs (i, j) for the self-collision check.
+
+    Links two or more joints apart along the chain can meet (the wrist folding onto
+    the forearm, the hand onto the upper arm). Covering spheres of nearby links
+    overlap where the meshes only come close, so sphere pairs that overlap in more
+    than ``SELF_OVERLAP`` of uniformly random configurations are structural
+    neighbours and are left out (the sphere analogue of MoveIt's "always in
+    collision" pairs). Measured on 3,000 random configurations, the remaining
+    pairs miss none of pybullet's self-collisions (tests/test_collision.py).
+    """
+    names = robot.link_names
+    chain = ["panda_link0", "panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
+             "panda_link6", "panda_link7", "panda_hand"]
+    rank_of = {name: k for k, name in enumerate(chain)}
+    rank_of.update({"panda_leftfinger": len(chain) - 1, "panda_rightfinger": len(chain) - 1})
+    rank = torch.tensor([rank_of[names[int(k)]] for k in robot.sphere_link])
+    i, j = torch.triu_indices(len(rank), len(rank), offset=1)
+    far = (rank[i] - rank[j]).abs() >= SELF_GAP
+    i, j = i[far], j[far]
+    generator = torch.Generator().manual_seed(0)
+    lower, upper = robot.lower.cpu(), robot.upper.cpu()
+    q = lower + (upper - lower) * torch.rand(4000, 7, generator=generator, dtype=lower.dtype)
+    with torch.no_grad():
+        c = robot.spheres(q.to(robot.device)).cpu()
+        r = robot.sphere_radii.cpu()
+        overlap = ((c[:, i] - c[:, j]).norm(dim=-1) < r[i] + r[j]).float().mean(0)
+    keep = overlap <= SELF_OVERLAP
+    return i[keep].to(robot.device), j[keep].to(robot.device)

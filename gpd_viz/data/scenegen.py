@@ -1,0 +1,268 @@
+"""MπNets-style procedural scenes: tabletop, cubby (and its merged variant), dresser.
+
+All in the robot base frame (the Panda's base at the origin, z up). Each family
+returns obstacles and candidate end-effector targets (hand poses, gripper
+pointing into the work); :func:`make_problem` turns targets into a start and a
+goal with collision-free IK, or uses "neutral" configurations near the ready pose,
+so that problems mix task-to-task, neutral-to-task and task-to-neutral motions.
+Sizes and placement ranges follow the MπNets data pipeline (Fishman et al. 2022).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..collision import ExactChecker
+from ..geometry import matrix_to_quaternion_xyzw
+from ..robot import READY, IKError, Robot
+from ..scene import Box, Cylinder, JointGoal, Obstacle, RobotSetup, Scene
+
+FAMILIES = ("tabletop", "cubby", "merged_cubby", "dresser")
+
+
+@dataclass(frozen=True)
+class Target:
+    position: np.ndarray  # (3,) hand position
+    rotation: np.ndarray  # (3, 3) hand orientation, columns = hand axes in the world
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _quat(rotation: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(v) for v in matrix_to_quaternion_xyzw(torch.as_tensor(rotation, dtype=torch.float64)))
+
+
+def _box(name: str, center, size, yaw: float = 0.0) -> Box:
+    return Box(name, tuple(float(v) for v in center), _quat(_rz(yaw)), tuple(float(v) for v in size))
+
+
+_DOWN = np.diag([1.0, -1.0, -1.0])  # hand z (the approach axis) pointing down
+
+
+def _down(yaw: float) -> np.ndarray:
+    return _rz(yaw) @ _DOWN
+
+
+# ----------------------------------------------------------------------------- families
+
+
+def tabletop(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
+    """A table in front of the robot, optionally a side table (L shape), 3-14 objects on top."""
+    height = 0.0 if rng.random() < 0.35 else rng.uniform(0.0, 0.4)
+    thickness = 0.02
+    depth, width = rng.uniform(0.7, 1.0), rng.uniform(1.2, 1.8)
+    near = rng.uniform(0.25, 0.35)
+    surfaces = [(near, near + depth, -width / 2, width / 2)]  # x0, x1, y0, y1 of each table top
+    if rng.random() < 0.5:
+        side = rng.choice([-1.0, 1.0])
+        y0 = side * width / 2
+        y1 = side * (width / 2 + rng.uniform(0.5, 0.8))
+        surfaces.append((-0.4, near + depth * 0.5, min(y0, y1), max(y0, y1)))
+    obstacles: list[Obstacle] = []
+    for k, (x0, x1, y0, y1) in enumerate(surfaces):
+        obstacles.append(_box(f"table{k}", ((x0 + x1) / 2, (y0 + y1) / 2, height - thickness / 2),
+                              (x1 - x0, y1 - y0, thickness)))
+    footprints: list[tuple[float, float, float]] = []  # x, y, radius of each object on the table
+    for k in range(rng.integers(3, 15)):
+        for _ in range(50):  # rejection sampling for free, reachable spots
+            x0, x1, y0, y1 = surfaces[rng.integers(len(surfaces))]
+            x, y = rng.uniform(x0 + 0.05, x1 - 0.05), rng.uniform(y0 + 0.05, y1 - 0.05)
+            reach = np.hypot(x, y)
+            if 0.3 < reach < 0.85 and all(np.hypot(x - fx, y - fy) > fr + 0.18 for fx, fy, fr in footprints):
+                break
+        else:
+            continue
+        if rng.random() < 0.3:
+            radius, h = rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.35)
+            obstacles.append(Cylinder(f"object{k}", (float(x), float(y), float(height + h / 2)),
+                                      (0.0, 0.0, 0.0, 1.0), float(radius), float(h)))
+            footprints.append((x, y, radius))
+        else:
+            sx, sy, sz = rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.35)
+            obstacles.append(_box(f"object{k}", (x, y, height + sz / 2), (sx, sy, sz), rng.uniform(-np.pi, np.pi)))
+            footprints.append((x, y, np.hypot(sx, sy) / 2))
+    targets = []
+    for _ in range(40):
+        x0, x1, y0, y1 = surfaces[rng.integers(len(surfaces))]
+        x, y = rng.uniform(x0 + 0.05, x1 - 0.05), rng.uniform(y0 + 0.05, y1 - 0.05)
+        if not 0.3 < np.hypot(x, y) < 0.8 or any(np.hypot(x - fx, y - fy) < fr + 0.08 for fx, fy, fr in footprints):
+            continue
+        # the hand frame sits 0.105 m behind the fingertips (panda_grasptarget)
+        z = height + rng.uniform(0.01, 0.12) + 0.105
+        targets.append(Target(np.array([x, y, z]), _down(rng.uniform(-np.pi, np.pi))))
+    return obstacles, targets
+
+
+def cubby(rng: np.random.Generator, merged: bool = False) -> tuple[list[Obstacle], list[Target]]:
+    """A 2x2 cubby in front of the robot (or 2x1 when ``merged``: no vertical divider)."""
+    left, right = 0.7 + rng.uniform(-0.1, 0.1), -0.7 + rng.uniform(-0.1, 0.1)
+    bottom, top = 0.2 + rng.uniform(-0.1, 0.1), 0.7 + rng.uniform(-0.1, 0.1)
+    shelf = 0.45 + rng.uniform(-0.1, 0.1)
+    shelf = float(np.clip(shelf, bottom + 0.15, top - 0.15))
+    front, depth = 0.55 + rng.uniform(-0.1, 0.1), 0.35 + rng.uniform(-0.2, 0.2)
+    depth = max(depth, 0.2)
+    t = 0.02 + rng.uniform(-0.01, 0.01)
+    yaw = np.deg2rad(rng.uniform(-10.0, 10.0))
+    back = front + depth
+    width, height, cx, cy = left - right, top - bottom, front + depth / 2, (left + right) / 2
+    parts = [  # (name, center, size) in the cubby frame before the yaw
+        ("bottom", (cx, cy, bottom), (depth, width, t)),
+        ("top", (cx, cy, top), (depth, width, t)),
+        ("shelf", (cx, cy, shelf), (depth, width, t)),
+        ("left", (cx, left, (bottom + top) / 2), (depth, t, height)),
+        ("right", (cx, right, (bottom + top) / 2), (depth, t, height)),
+        ("back", (back, cy, (bottom + top) / 2), (t, width, height)),
+    ]
+    if not merged:
+        parts.append(("divider", (cx, cy, (bottom + top) / 2), (depth, t, height)))
+    rot = _rz(yaw)
+    obstacles = [_box(name, rot @ np.array(c), s, yaw) for name, c, s in parts]
+    cells_y = [(right, left)] if merged else [(right, cy), (cy, left)]
+    cells_z = [(bottom, shelf), (shelf, top)]
+    targets = []
+    forward = rot @ np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # Ry(90 deg): hand z -> cubby +x
+    for _ in range(40):
+        (y0, y1), (z0, z1) = cells_y[rng.integers(len(cells_y))], cells_z[rng.integers(2)]
+        if z1 - z0 < 0.12:
+            continue
+        x = rng.uniform(front - 0.05, front + depth * 0.5)
+        y = rng.uniform(y0 + 0.08, y1 - 0.08)
+        z = rng.uniform(z0 + 0.06, z1 - 0.06)
+        roll = rng.choice([0.0, np.pi / 2])
+        c, s = np.cos(roll), np.sin(roll)
+        hand = forward @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        targets.append(Target(rot @ np.array([x, y, z]) - 0.105 * hand[:, 2], hand))
+    return obstacles, targets
+
+
+def _split(rng: np.random.Generator, y0: float, y1: float, z0: float, z1: float, minimum: float) -> list[tuple]:
+    """Recursive random splits of a front face into drawer cells no smaller than ``minimum``."""
+    can_y, can_z = y1 - y0 >= 2 * minimum, z1 - z0 >= 2 * minimum
+    if not (can_y or can_z) or rng.random() < 0.2:
+        return [(y0, y1, z0, z1)]
+    if can_y and (not can_z or rng.random() < 0.5):
+        m = rng.uniform(y0 + minimum, y1 - minimum)
+        return _split(rng, y0, m, z0, z1, minimum) + _split(rng, m, y1, z0, z1, minimum)
+    m = rng.uniform(z0 + minimum, z1 - minimum)
+    return _split(rng, y0, y1, z0, m, minimum) + _split(rng, y0, y1, m, z1, minimum)
+
+
+def dresser(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
+    """A dresser facing the robot, drawers by recursive splits, one or two drawers open."""
+    width, depth, height = 1.0 + rng.uniform(-0.2, 0.2), 0.3 + rng.uniform(-0.1, 0.1), 0.7 + rng.uniform(-0.15, 0.15)
+    distance = 0.65 + rng.uniform(-0.1, 0.1)
+    yaw = rng.uniform(-np.pi / 3, np.pi / 3)  # direction of the dresser from the robot
+    t = 0.02
+    # Dresser frame: x from its front (toward the robot) to its back, y along its width.
+    parts = [("top", (depth / 2, 0.0, height - t / 2), (depth, width, t)),
+             ("left", (depth / 2, width / 2 - t / 2, height / 2), (depth, t, height)),
+             ("right", (depth / 2, -width / 2 + t / 2, height / 2), (depth, t, height)),
+             ("back", (depth - t / 2, 0.0, height / 2), (t, width, height))]
+    cells = _split(rng, -width / 2 + t, width / 2 - t, 0.0, height - t, 0.3)
+    open_cells = set(rng.choice(len(cells), size=min(len(cells), rng.integers(1, 3)), replace=False).tolist())
+    drawers_open = []
+    for k, (y0, y1, z0, z1) in enumerate(cells):
+        gap = 0.005
+        w, h, cy, cz = y1 - y0 - 2 * gap, z1 - z0 - 2 * gap, (y0 + y1) / 2, (z0 + z1) / 2
+        if k not in open_cells:
+            parts.append((f"drawer{k}", (depth / 2, cy, cz), (depth - t, w, h)))
+            continue
+        out = rng.uniform(0.5, 0.95) * (depth - t)  # how far the drawer is pulled out
+        x0, d = -out, depth - t  # drawer box spans x in [x0, x0 + d]
+        wall, wall_h = 0.015, min(h, 0.15)  # a drawer is a shallow open box under its front panel
+        wz = z0 + gap + wall_h / 2
+        parts += [
+            (f"drawer{k}_bottom", (x0 + d / 2, cy, z0 + gap + wall / 2), (d, w, wall)),
+            (f"drawer{k}_front", (x0 + wall / 2, cy, cz), (wall, w, h)),
+            (f"drawer{k}_back", (x0 + d - wall / 2, cy, wz), (wall, w, wall_h)),
+            (f"drawer{k}_left", (x0 + d / 2, y1 - gap - wall / 2, wz), (d, wall, wall_h)),
+            (f"drawer{k}_right", (x0 + d / 2, y0 + gap + wall / 2, wz), (d, wall, wall_h)),
+        ]
+        drawers_open.append((x0 + wall, x0 + min(d, out + 0.05) - wall, y0 + gap + wall, y1 - gap - wall,
+                             z0 + gap + wall))
+    # Dresser frame to world: x points away from the robot along `yaw`, front at `distance`.
+    rot = _rz(yaw)
+    origin = rot @ np.array([distance, 0.0, 0.0])
+
+    def to_world(p) -> np.ndarray:
+        return origin + rot @ np.array(p)
+
+    obstacles = [_box(name, to_world(c), s, yaw) for name, c, s in parts]
+    targets = []
+    for _ in range(40):
+        x0, x1, y0, y1, z_floor = drawers_open[rng.integers(len(drawers_open))]
+        if x1 - x0 < 0.06 or y1 - y0 < 0.1:
+            continue
+        p = (rng.uniform(x0 + 0.03, x1 - 0.03), rng.uniform(y0 + 0.04, y1 - 0.04), z_floor + rng.uniform(0.01, 0.1))
+        targets.append(Target(to_world(p) + np.array([0.0, 0.0, 0.105]), _down(rng.uniform(-np.pi, np.pi))))
+    return obstacles, targets
+
+
+def family_scene(family: str, rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
+    if family == "tabletop":
+        return tabletop(rng)
+    if family in ("cubby", "merged_cubby"):
+        return cubby(rng, merged=family == "merged_cubby")
+    if family == "dresser":
+        return dresser(rng)
+    raise ValueError(f"unknown scene family {family!r}; expected one of {', '.join(FAMILIES)}")
+
+
+# ----------------------------------------------------------------------------- problems
+
+
+def neutral(rng: np.random.Generator) -> tuple[float, ...]:
+    """The ready pose plus U(0, 0.25) rad per joint."""
+    return tuple(float(v) for v in np.array(READY) + rng.uniform(0.0, 0.25, 7))
+
+
+def task_configs(targets: list[Target], checker: ExactChecker, rng: np.random.Generator,
+                 count: int) -> list[tuple[float, ...]]:
+    """Collision-free IK solutions for up to ``count`` of the targets."""
+    robot = checker.robot
+    out = []
+    generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
+
+    def valid(q: torch.Tensor) -> torch.Tensor:
+        return torch.tensor([checker.config_problem(row) is None for row in q.double().numpy()])
+
+    for k in rng.permutation(len(targets)):
+        target = targets[k]
+        try:
+            q = robot.ik(target.position, _quat(target.rotation), seeds=torch.tensor([READY]), num_seeds=32,
+                         near=torch.tensor(READY), valid=valid, generator=generator)
+        except IKError:
+            continue
+        out.append(tuple(float(v) for v in q))
+        if len(out) == count:
+            break
+    return out
+
+
+def make_problem(family: str, seed: int, name: str | None = None,
+                 finger_opening: float = 0.04, max_tries: int = 20) -> Scene:
+    """One scene of ``family`` with a valid start and goal, deterministic in ``seed``."""
+    rng = np.random.default_rng(seed)
+    robot = Robot(finger_opening=finger_opening)
+    for _ in range(max_tries):
+        obstacles, targets = family_scene(family, rng)
+        scene = Scene(name or f"{family}_{seed}", tuple(obstacles), READY, JointGoal(READY),
+                      RobotSetup(None, finger_opening))
+        with ExactChecker(scene, robot) as checker:
+            kind = rng.choice(["task_task", "neutral_task", "task_neutral"])
+            tasks = task_configs(targets, checker, rng, 2 if kind == "task_task" else 1)
+            if len(tasks) < (2 if kind == "task_task" else 1):
+                continue
+            home = next((q for q in (neutral(rng) for _ in range(10)) if checker.config_problem(q) is None), None)
+            if home is None and kind != "task_task":
+                continue
+            start, goal = {"task_task": (tasks[0], tasks[-1]), "neutral_task": (home, tasks[0]),
+                           "task_neutral": (tasks[0], home)}[kind]
+            return Scene(scene.name, scene.obstacles, start, JointGoal(goal), scene.robot)
+    raise RuntimeError(f"{family} seed {seed}: no valid start and goal after {max_tries} scenes")

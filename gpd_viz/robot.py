@@ -1,0 +1,303 @@
+"""The Franka Panda: URDF, joint limits, batched forward kinematics, collision spheres, IK.
+
+The kinematic tree is read with pytorch-kinematics from ``franka_panda/panda.urdf``
+of ``pybullet_data`` (the same file pybullet and viser load). Forward kinematics
+is then evaluated by a fused loop over the tree's 13 frames on ``(..., 7)`` joint
+batches: one 4x4 product per frame, so a call costs about the same for 1 or 5,000
+configurations, and it is differentiable. ``tests/test_robot.py`` checks it
+against ``pytorch_kinematics.Chain.forward_kinematics`` and against pybullet.
+
+Collision spheres: ``assets/panda_spheres.json``, fitted by ``tools/fit_spheres.py``
+to the convex hulls of the URDF's collision meshes (the shapes pybullet collides),
+so that every hull point lies inside a sphere of its link. The sphere model is
+therefore conservative: a configuration whose spheres are clear of an obstacle
+is clear under pybullet too.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from ._silence import silenced
+from .scene import DEFAULT_FINGER_OPENING
+
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # the Panda's usual "ready" pose
+SPHERES_FILE = Path(__file__).with_name("assets") / "panda_spheres.json"
+
+
+def panda_urdf_path() -> Path:
+    """``franka_panda/panda.urdf`` from the installed ``pybullet_data`` package."""
+    import pybullet_data  # data files only: no banner
+
+    return Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+
+
+class IKError(RuntimeError):
+    """No inverse-kinematics solution within limits (and, if asked, collision-free)."""
+
+
+@dataclass(frozen=True)
+class _Frame:
+    name: str
+    parent: int  # index into the frame list, -1 for the root
+    origin: tuple  # 4x4 joint origin in the parent frame (nested tuples)
+    kind: str  # "fixed", "revolute" or "prismatic"
+    axis: tuple[float, float, float]
+    arm_index: int  # 0..6 for arm joints, -1 otherwise
+    mimic_finger: bool  # prismatic finger joints follow the set finger opening
+
+
+@functools.lru_cache(maxsize=8)
+def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], tuple[tuple[float, float], ...]]:
+    """Frames in topological order and the arm joint limits, parsed once per file."""
+    import logging
+
+    import pytorch_kinematics as pk
+
+    logging.getLogger("pytorch_kinematics").setLevel(logging.ERROR)
+    try:
+        data = Path(urdf).read_bytes()
+    except OSError as e:
+        raise FileNotFoundError(f"{urdf}: cannot read robot URDF ({e.strerror or e})") from None
+    with silenced():  # the parser prints a line per URDF tag it does not know
+        chain = pk.build_chain_from_urdf(data).to(dtype=torch.float64)
+    frames: list[_Frame] = []
+    limits: dict[str, tuple[float, float]] = {}
+
+    def visit(frame, parent: int) -> None:
+        joint = frame.joint
+        origin = torch.eye(4, dtype=torch.float64) if joint.offset is None else joint.offset.get_matrix()[0]
+        kind = joint.joint_type
+        arm_index = ARM_JOINTS.index(joint.name) if joint.name in ARM_JOINTS else -1
+        if arm_index >= 0:
+            limits[joint.name] = tuple(float(v) for v in joint.limits)
+        axis = tuple(float(a) for a in joint.axis) if kind != "fixed" else (0.0, 0.0, 1.0)
+        frames.append(_Frame(frame.name, parent, tuple(map(tuple, origin.tolist())), kind, axis,
+                             arm_index, kind == "prismatic"))
+        index = len(frames) - 1
+        for child in frame.children:
+            visit(child, index)
+
+    visit(chain._root, -1)
+    missing = [j for j in ARM_JOINTS if j not in limits]
+    if missing:
+        raise ValueError(f"{urdf}: not a Panda URDF, missing joint(s) {', '.join(missing)}")
+    return tuple(frames), tuple(limits[j] for j in ARM_JOINTS)
+
+
+def _load_spheres(names: list[str]) -> tuple[list[int], list[list[float]], list[float]]:
+    data = json.loads(SPHERES_FILE.read_text())
+    link_index, centers, radii = [], [], []
+    for link, spheres in data["links"].items():
+        if link not in names:
+            raise ValueError(f"{SPHERES_FILE}: sphere model names link {link!r}, which this URDF lacks")
+        for s in spheres:
+            link_index.append(names.index(link))
+            centers.append(s["center"])
+            radii.append(s["radius"])
+    return link_index, centers, radii
+
+
+class Robot:
+    """The Panda arm with a fixed finger opening, on one device and dtype.
+
+    Joint batches are ``(..., 7)`` in ``panda_joint1..7`` order, radians.
+    """
+
+    def __init__(self, urdf: str | Path | None = None, finger_opening: float = DEFAULT_FINGER_OPENING,
+                 device: torch.device | str | None = None, dtype: torch.dtype = torch.float32):
+        self.urdf = Path(urdf) if urdf is not None else panda_urdf_path()
+        self.finger_opening = float(finger_opening)
+        self.device, self.dtype = torch.device(device or "cpu"), dtype
+        frames, limits = _read_tree(str(self.urdf))
+        self._frames = frames
+        self.link_names: list[str] = [f.name for f in frames]
+        opts = dict(dtype=dtype, device=self.device)
+        self.lower = torch.tensor([lo for lo, _ in limits], **opts)  # (7,)
+        self.upper = torch.tensor([hi for _, hi in limits], **opts)  # (7,)
+        link_index, centers, radii = _load_spheres(self.link_names)
+        self.sphere_link = torch.tensor(link_index, dtype=torch.long, device=self.device)  # (S,)
+        self.sphere_local = torch.tensor(centers, **opts)  # (S, 3) in the link frame
+        self.sphere_radii = torch.tensor(radii, **opts)  # (S,)
+        # Spheres grouped by link: one (3, 3) x (3, k) product per link instead of a gather.
+        self._sphere_groups = [(i, self.sphere_local[self.sphere_link == i].T.contiguous())
+                               for i in dict.fromkeys(link_index)]
+        self._steps = [self._frame_step(f, opts) for f in frames]
+
+    def _frame_step(self, f: _Frame, opts: dict) -> tuple:
+        """Constants of one frame: world = parent @ origin @ Rot(axis, q).
+
+        With P an orthonormal basis whose z is the axis, Rot(axis, q) = P Rz(q) P^T, so
+        R = ((R_parent (O_R P)) Rz(q)) P^T: products with constants fold into one GEMM
+        over the batch, and Rz(q) only mixes two columns.
+        """
+        origin = torch.tensor(f.origin, dtype=torch.float64)
+        rot, pos = origin[:3, :3], origin[:3, 3]
+        axis = torch.tensor(f.axis, dtype=torch.float64)
+        if f.mimic_finger:  # the finger joint is held at the scene's opening
+            pos = pos + rot @ (self.finger_opening * axis)
+        basis_t = None
+        if f.arm_index >= 0 and not torch.allclose(axis, torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)):
+            helper = torch.tensor([1.0, 0.0, 0.0] if abs(float(axis[0])) < 0.9 else [0.0, 1.0, 0.0], dtype=torch.float64)
+            x = torch.linalg.cross(helper, axis)
+            x = x / x.norm()
+            basis = torch.stack([x, torch.linalg.cross(axis, x), axis], dim=1)
+            rot, basis_t = rot @ basis, basis.T.to(**opts)
+        return f.parent, f.arm_index, rot.to(**opts), pos.to(**opts), basis_t
+
+    # ------------------------------------------------------------------ limits
+
+    def within_limits(self, q: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
+        """(..., 7) -> (...) bool: every joint within [lower - tol, upper + tol]."""
+        return ((q >= self.lower - tol) & (q <= self.upper + tol)).all(-1)
+
+    def clamp(self, q: torch.Tensor) -> torch.Tensor:
+        return torch.maximum(torch.minimum(q, self.upper), self.lower)
+
+    def link_index(self, name: str) -> int:
+        try:
+            return self.link_names.index(name)
+        except ValueError:
+            raise ValueError(f"unknown link {name!r}; links: {', '.join(self.link_names)}") from None
+
+    # ------------------------------------------------------------------ kinematics
+
+    def _forward(self, q: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(N, 7) -> per frame (R (N, 3, 3), p (N, 3)) in the world frame."""
+        out: list[tuple[torch.Tensor, torch.Tensor]] = []
+        n = q.shape[0]
+        cos, sin = torch.cos(q)[:, :, None], torch.sin(q)[:, :, None]  # (N, 7, 1)
+        for parent, joint, rot, pos, basis_t in self._steps:
+            if parent < 0:
+                out.append((rot.expand(n, 3, 3), pos.expand(n, 3)))
+                continue
+            r_parent, p_parent = out[parent]
+            p = p_parent + r_parent @ pos
+            r = r_parent @ rot
+            if joint >= 0:
+                c, s = cos[:, joint], sin[:, joint]
+                r = torch.stack([c * r[..., 0] + s * r[..., 1], c * r[..., 1] - s * r[..., 0], r[..., 2]], dim=-1)
+                if basis_t is not None:
+                    r = r @ basis_t
+            out.append((r, p))
+        return out
+
+    def _flat(self, q: torch.Tensor) -> torch.Tensor:
+        if q.shape[-1] != 7:
+            raise ValueError(f"expected joint batches of shape (..., 7), got {tuple(q.shape)}")
+        return q.reshape(-1, 7).to(device=self.device, dtype=self.dtype)
+
+    def link_transforms(self, q: torch.Tensor) -> torch.Tensor:
+        """World transforms of all links: (..., 7) -> (..., L, 4, 4), in ``link_names`` order."""
+        frames = self._forward(self._flat(q))
+        r = torch.stack([f[0] for f in frames], dim=1)  # (N, L, 3, 3)
+        p = torch.stack([f[1] for f in frames], dim=1)  # (N, L, 3)
+        bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=self.dtype, device=self.device).expand(*r.shape[:2], 1, 4)
+        t = torch.cat([torch.cat([r, p[..., None]], dim=-1), bottom], dim=-2)
+        return t.reshape(*q.shape[:-1], len(frames), 4, 4)
+
+    def link_pose(self, q: torch.Tensor, link: str = "panda_hand") -> torch.Tensor:
+        """(..., 7) -> (..., 4, 4) world transform of one link."""
+        return self.link_transforms(q)[..., self.link_index(link), :, :]
+
+    def spheres(self, q: torch.Tensor) -> torch.Tensor:
+        """World centres of the collision spheres: (..., 7) -> (..., S, 3); radii in ``sphere_radii``."""
+        frames = self._forward(self._flat(q))
+        centers = torch.cat([frames[i][0] @ local + frames[i][1][..., None] for i, local in self._sphere_groups], dim=-1)
+        return centers.transpose(-1, -2).reshape(*q.shape[:-1], -1, 3)
+
+    def jacobian(self, q: torch.Tensor, link: str = "panda_hand") -> tuple[torch.Tensor, torch.Tensor]:
+        """Geometric Jacobian of ``link``: (..., 7) -> (pose (..., 4, 4), J (..., 6, 7)), rows (v, w).
+
+        For revolute joint i with world axis z_i through p_i: J_i = [z_i x (p - p_i); z_i].
+        """
+        t = self.link_transforms(q)
+        pose = t[..., self.link_index(link), :, :]
+        cols = []
+        for f_index, f in enumerate(self._frames):
+            if f.arm_index < 0:
+                continue
+            z = t[..., f_index, :3, :3] @ torch.tensor(f.axis, dtype=self.dtype, device=self.device)
+            p = t[..., f_index, :3, 3]
+            cols.append(torch.cat([torch.linalg.cross(z, pose[..., :3, 3] - p, dim=-1), z], dim=-1))
+        return pose, torch.stack(cols, dim=-1)
+
+    # ------------------------------------------------------------------ IK
+
+    def ik(self, position, quaternion_xyzw, link: str = "panda_hand", seeds: torch.Tensor | None = None,
+           num_seeds: int = 64, near: torch.Tensor | None = None, valid=None, generator: torch.Generator | None = None,
+           iterations: int = 150, pos_tol: float = 1e-3, rot_tol: float = 1e-2) -> torch.Tensor:
+        """Joint configuration reaching a pose, within limits.
+
+        Damped least squares from many seeds at once (the given ``seeds``, then random
+        ones within limits). Among converged solutions, those for which
+        ``valid(q (K, 7)) -> bool (K,)`` holds (e.g. collision-free) are preferred, and
+        the one nearest ``near`` (default: the first seed) is returned, shape (7,).
+        Raises :class:`IKError` when no seed converges.
+        """
+        solutions = self.ik_solutions(position, quaternion_xyzw, link, seeds, num_seeds, generator,
+                                      iterations, pos_tol, rot_tol)
+        if solutions.shape[0] == 0:
+            raise IKError(f"no IK solution for {link} at position {list(map(float, position))} "
+                          f"within joint limits ({num_seeds} seeds)")
+        if valid is not None:
+            ok = valid(solutions)
+            if not bool(ok.any()):
+                raise IKError(f"{solutions.shape[0]} IK solutions for {link} reach the pose, but none is valid "
+                              "(all in collision)")
+            solutions = solutions[ok]
+        reference = near if near is not None else (seeds[0] if seeds is not None and len(seeds) else solutions[0])
+        distance = (solutions - reference.to(solutions)).abs().sum(-1)
+        return solutions[distance.argmin()]
+
+    def ik_solutions(self, position, quaternion_xyzw, link: str = "panda_hand", seeds: torch.Tensor | None = None,
+                     num_seeds: int = 64, generator: torch.Generator | None = None, iterations: int = 150,
+                     pos_tol: float = 1e-3, rot_tol: float = 1e-2) -> torch.Tensor:
+        """All converged IK solutions (K, 7) within limits, from given + random seeds."""
+        from .geometry import quaternion_xyzw_to_matrix
+
+        opts = dict(dtype=self.dtype, device=self.device)
+        target_p = torch.as_tensor(position, **opts)
+        target_r = quaternion_xyzw_to_matrix(torch.as_tensor(quaternion_xyzw, **opts))
+        given = torch.zeros(0, 7, **opts) if seeds is None else torch.as_tensor(seeds, **opts).reshape(-1, 7)
+        random = self.lower + (self.upper - self.lower) * torch.rand(max(num_seeds - len(given), 0), 7,
+                                                                     generator=generator, **opts)
+        q = self.clamp(torch.cat([given, random]))
+        damping = 1e-2
+        for _ in range(iterations):
+            pose, jac = self.jacobian(q, link)
+            error = _pose_error(pose, target_p, target_r)  # (K, 6)
+            jjt = jac @ jac.transpose(-1, -2) + damping * torch.eye(6, **opts)
+            step = (jac.transpose(-1, -2) @ torch.linalg.solve(jjt, error[..., None]))[..., 0]
+            q = self.clamp(q + step.clamp(-0.5, 0.5))
+        pose = self.link_pose(q, link)
+        error = _pose_error(pose, target_p, target_r)
+        done = (error[:, :3].norm(dim=-1) < pos_tol) & (error[:, 3:].norm(dim=-1) < rot_tol)
+        return q[done]
+
+
+def _pose_error(pose: torch.Tensor, target_p: torch.Tensor, target_r: torch.Tensor) -> torch.Tensor:
+    """(K, 4, 4) -> (K, 6): position error and rotation error (axis * angle) in the world frame."""
+    dp = target_p - pose[:, :3, 3]
+    r = target_r @ pose[:, :3, :3].transpose(-1, -2)
+    return torch.cat([dp, _log_so3(r)], dim=-1)
+
+
+def _log_so3(r: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (..., 3, 3) -> rotation vectors (..., 3), robust near 0 and pi."""
+    from .geometry import matrix_to_quaternion_xyzw
+
+    q = matrix_to_quaternion_xyzw(r)
+    q = torch.where(q[..., 3:] < 0, -q, q)  # shortest rotation
+    v, w = q[..., :3], q[..., 3]
+    norm = v.norm(dim=-1)
+    angle = 2 * torch.atan2(norm, w)
+    scale = torch.where(norm > 1e-7, angle / norm.clamp_min(1e-12), 2.0 / w.clamp_min(1e-12))
+    return v * scale[..., None]
+

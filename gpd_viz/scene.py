@@ -1,0 +1,333 @@
+"""Planning problems: obstacles, robot set-up, start and goal, and their JSON format.
+
+A scene is one planning problem in the robot base frame (metres, radians,
+quaternions in x y z w order). The JSON format is documented in
+``docs/scene_format.md``; :func:`load_scene` and :func:`scene_from_dict` check every
+field and raise :class:`SceneError` naming the file, the field and the problem.
+
+This module knows only the format; whether joints are within the robot's limits
+or the start collides is judged by :mod:`gpd_viz.problems`, which has the robot.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Union
+
+FORMAT = "gpd_viz.scene/1"
+ARM_DOF = 7
+DEFAULT_FINGER_OPENING = 0.04  # per finger joint: the URDF's upper limit, hand fully open
+DEFAULT_GOAL_LINK = "panda_hand"
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+Joints = tuple[float, ...]
+
+
+class SceneError(ValueError):
+    """A problem with a scene file: which file, which field, what is wrong."""
+
+    def __init__(self, source: str, field: str, problem: str):
+        self.source, self.field, self.problem = source, field, problem
+        where = f"{source}: {field}" if field else source
+        super().__init__(f"{where}: {problem}")
+
+
+@dataclass(frozen=True)
+class Box:
+    name: str
+    position: Vec3
+    quaternion_xyzw: Quat
+    size: Vec3  # full edge lengths along the local x, y, z axes
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    name: str
+    position: Vec3  # centre of the cylinder
+    quaternion_xyzw: Quat  # local z is the axis
+    radius: float
+    height: float  # full height
+
+
+@dataclass(frozen=True)
+class Sphere:
+    name: str
+    position: Vec3
+    radius: float
+    quaternion_xyzw: Quat = (0.0, 0.0, 0.0, 1.0)  # kept only so every obstacle has a pose
+
+
+Obstacle = Union[Box, Cylinder, Sphere]
+
+
+@dataclass(frozen=True)
+class RobotSetup:
+    urdf: str | None = None  # None: franka_panda/panda.urdf from pybullet_data
+    finger_opening: float = DEFAULT_FINGER_OPENING  # per finger joint, metres
+
+
+@dataclass(frozen=True)
+class JointGoal:
+    joints: Joints
+
+
+@dataclass(frozen=True)
+class PoseGoal:
+    position: Vec3
+    quaternion_xyzw: Quat
+    link: str = DEFAULT_GOAL_LINK
+    candidates: tuple[Joints, ...] = ()  # IK solutions offered by the problem, tried first
+
+
+Goal = Union[JointGoal, PoseGoal]
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    obstacles: tuple[Obstacle, ...]
+    start: Joints
+    goal: Goal
+    robot: RobotSetup = field(default_factory=RobotSetup)
+    source: str = "<memory>"  # where the scene was read from, for messages
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+class _Reader:
+    """Typed access to a JSON-like tree that reports errors with their field path."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, path: str, problem: str) -> SceneError:
+        return SceneError(self.source, path, problem)
+
+    def get(self, obj: dict, key: str, path: str, required: bool = True, default: Any = None) -> Any:
+        if not isinstance(obj, dict):
+            raise self.fail(path, f"must be an object, got {_kind(obj)}")
+        if key not in obj:
+            if required:
+                raise self.fail(_join(path, key), "missing required field")
+            return default
+        return obj[key]
+
+    def number(self, value: Any, path: str, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(path, f"must be a number, got {_kind(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(path, f"must be finite, got {value}")
+        if positive and value <= 0:
+            raise self.fail(path, f"must be positive, got {value}")
+        return value
+
+    def vector(self, value: Any, n: int, path: str, positive: bool = False) -> tuple[float, ...]:
+        if not isinstance(value, (list, tuple)):
+            raise self.fail(path, f"must be a list of {n} numbers, got {_kind(value)}")
+        if len(value) != n:
+            raise self.fail(path, f"must have {n} numbers, got {len(value)}")
+        return tuple(self.number(v, f"{path}[{i}]", positive) for i, v in enumerate(value))
+
+    def quaternion(self, value: Any, path: str) -> Quat:
+        q = self.vector(value, 4, path)
+        norm = math.sqrt(sum(v * v for v in q))
+        if norm < 1e-6:
+            raise self.fail(path, "quaternion (x, y, z, w) must not be zero")
+        return tuple(v / norm for v in q)  # type: ignore[return-value]
+
+    def string(self, value: Any, path: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(path, f"must be a non-empty string, got {_kind(value)}")
+        return value
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"boolean {value}"
+    if isinstance(value, (int, float)):
+        return f"number {value}"
+    if isinstance(value, str):
+        return f"string {value!r}" if len(value) < 40 else "a string"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+_OBSTACLE_FIELDS = {
+    "box": {"type", "name", "position", "quaternion_xyzw", "size"},
+    "cylinder": {"type", "name", "position", "quaternion_xyzw", "radius", "height"},
+    "sphere": {"type", "name", "position", "quaternion_xyzw", "radius"},
+}
+
+
+def _obstacle(r: _Reader, obj: Any, path: str, index: int) -> Obstacle:
+    kind = r.get(obj, "type", path)
+    if kind not in _OBSTACLE_FIELDS:
+        raise r.fail(_join(path, "type"), f"unknown obstacle type {kind!r}; expected one of box, cylinder, sphere")
+    unknown = set(obj) - _OBSTACLE_FIELDS[kind]
+    if unknown:
+        raise r.fail(path, f"unknown field(s) for a {kind}: {', '.join(sorted(unknown))}")
+    name = r.string(r.get(obj, "name", path, required=False, default=f"{kind}{index}"), _join(path, "name"))
+    position = r.vector(r.get(obj, "position", path), 3, _join(path, "position"))
+    quat_default = [0.0, 0.0, 0.0, 1.0]
+    quaternion = r.quaternion(
+        r.get(obj, "quaternion_xyzw", path, required=kind != "sphere", default=quat_default),
+        _join(path, "quaternion_xyzw"),
+    )
+    if kind == "box":
+        size = r.vector(r.get(obj, "size", path), 3, _join(path, "size"), positive=True)
+        return Box(name, position, quaternion, size)  # type: ignore[arg-type]
+    radius = r.number(r.get(obj, "radius", path), _join(path, "radius"), positive=True)
+    if kind == "cylinder":
+        height = r.number(r.get(obj, "height", path), _join(path, "height"), positive=True)
+        return Cylinder(name, position, quaternion, radius, height)  # type: ignore[arg-type]
+    return Sphere(name, position, radius, quaternion)  # type: ignore[arg-type]
+
+
+def _joints(r: _Reader, value: Any, path: str) -> Joints:
+    return r.vector(value, ARM_DOF, path)
+
+
+def _goal(r: _Reader, obj: Any, path: str) -> Goal:
+    if isinstance(obj, dict) and "joints" in obj:
+        extra = set(obj) - {"joints"}
+        if extra:
+            raise r.fail(path, f"a joint goal has only 'joints'; unexpected: {', '.join(sorted(extra))}")
+        return JointGoal(_joints(r, obj["joints"], _join(path, "joints")))
+    if isinstance(obj, dict) and "position" in obj:
+        extra = set(obj) - {"position", "quaternion_xyzw", "link", "candidates"}
+        if extra:
+            raise r.fail(path, f"unknown field(s) for a pose goal: {', '.join(sorted(extra))}")
+        candidates = r.get(obj, "candidates", path, required=False, default=[])
+        if not isinstance(candidates, list):
+            raise r.fail(_join(path, "candidates"), f"must be a list of joint vectors, got {_kind(candidates)}")
+        return PoseGoal(
+            position=r.vector(obj["position"], 3, _join(path, "position")),  # type: ignore[arg-type]
+            quaternion_xyzw=r.quaternion(r.get(obj, "quaternion_xyzw", path), _join(path, "quaternion_xyzw")),
+            link=r.string(r.get(obj, "link", path, required=False, default=DEFAULT_GOAL_LINK), _join(path, "link")),
+            candidates=tuple(_joints(r, c, f"{path}.candidates[{i}]") for i, c in enumerate(candidates)),
+        )
+    raise r.fail(path, "must be {\"joints\": [7 numbers]} or {\"position\": [...], \"quaternion_xyzw\": [...]}")
+
+
+def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None) -> Scene:
+    """Build a :class:`Scene` from parsed JSON, checking every field."""
+    r = _Reader(source)
+    if not isinstance(data, dict):
+        raise r.fail("", f"the top level must be an object, got {_kind(data)}")
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise r.fail("format", f"unsupported format {fmt!r}; this version reads {FORMAT!r}")
+    unknown = set(data) - {"format", "name", "robot", "obstacles", "start", "goal"}
+    if unknown:
+        raise r.fail("", f"unknown top-level field(s): {', '.join(sorted(unknown))}")
+    default_name = name or Path(source).stem
+    scene_name = r.string(r.get(data, "name", "", required=False, default=default_name), "name")
+
+    robot_obj = r.get(data, "robot", "", required=False, default={})
+    if not isinstance(robot_obj, dict):
+        raise r.fail("robot", f"must be an object, got {_kind(robot_obj)}")
+    unknown = set(robot_obj) - {"urdf", "finger_opening"}
+    if unknown:
+        raise r.fail("robot", f"unknown field(s): {', '.join(sorted(unknown))}")
+    urdf = robot_obj.get("urdf")
+    if urdf is not None:
+        urdf = r.string(urdf, "robot.urdf")
+        if not Path(urdf).is_absolute() and Path(source).parent.joinpath(urdf).exists():
+            urdf = str(Path(source).parent / urdf)
+    opening = r.number(robot_obj.get("finger_opening", DEFAULT_FINGER_OPENING), "robot.finger_opening")
+    if not 0.0 <= opening <= 0.1:
+        raise r.fail("robot.finger_opening", f"must be within [0, 0.1] m per finger, got {opening}")
+
+    obstacles_obj = r.get(data, "obstacles", "", required=False, default=[])
+    if not isinstance(obstacles_obj, list):
+        raise r.fail("obstacles", f"must be a list, got {_kind(obstacles_obj)}")
+    obstacles = tuple(_obstacle(r, o, f"obstacles[{i}]", i) for i, o in enumerate(obstacles_obj))
+    names = [o.name for o in obstacles]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise r.fail("obstacles", f"obstacle names must be unique; repeated: {', '.join(duplicates)}")
+
+    return Scene(
+        name=scene_name,
+        obstacles=obstacles,
+        start=_joints(r, r.get(data, "start", ""), "start"),
+        goal=_goal(r, r.get(data, "goal", ""), "goal"),
+        robot=RobotSetup(urdf, opening),
+        source=source,
+    )
+
+
+def read_text(path: str | Path) -> str:
+    """Read a UTF-8 text file, turning every OS or decoding failure into a SceneError."""
+    path = Path(path)
+    try:
+        return path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise SceneError(str(path), "", "file not found") from None
+    except IsADirectoryError:
+        raise SceneError(str(path), "", "is a directory, expected a file") from None
+    except PermissionError:
+        raise SceneError(str(path), "", "permission denied") from None
+    except UnicodeDecodeError as e:
+        raise SceneError(str(path), "", f"not UTF-8 text (byte {e.start})") from None
+    except OSError as e:
+        raise SceneError(str(path), "", f"cannot be read: {e.strerror or e}") from None
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and check a scene JSON file."""
+    text = read_text(path)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise SceneError(str(path), "", f"invalid JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+    return scene_from_dict(data, source=str(path))
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def _obstacle_dict(o: Obstacle) -> dict:
+    if isinstance(o, Box):
+        return {"type": "box", "name": o.name, "position": list(o.position),
+                "quaternion_xyzw": list(o.quaternion_xyzw), "size": list(o.size)}
+    if isinstance(o, Cylinder):
+        return {"type": "cylinder", "name": o.name, "position": list(o.position),
+                "quaternion_xyzw": list(o.quaternion_xyzw), "radius": o.radius, "height": o.height}
+    return {"type": "sphere", "name": o.name, "position": list(o.position), "radius": o.radius}
+
+
+def scene_to_dict(scene: Scene) -> dict:
+    """The JSON form of a scene; ``scene_from_dict(scene_to_dict(s))`` equals ``s`` but for ``source``."""
+    if isinstance(scene.goal, JointGoal):
+        goal: dict = {"joints": list(scene.goal.joints)}
+    else:
+        goal = {"position": list(scene.goal.position), "quaternion_xyzw": list(scene.goal.quaternion_xyzw),
+                "link": scene.goal.link}
+        if scene.goal.candidates:
+            goal["candidates"] = [list(c) for c in scene.goal.candidates]
+    robot: dict = {"finger_opening": scene.robot.finger_opening}
+    if scene.robot.urdf is not None:
+        robot["urdf"] = scene.robot.urdf
+    return {"format": FORMAT, "name": scene.name, "robot": robot,
+            "obstacles": [_obstacle_dict(o) for o in scene.obstacles],
+            "start": list(scene.start), "goal": goal}
+
+
+def save_scene(scene: Scene, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(scene_to_dict(scene), indent=2) + "\n", encoding="utf-8")

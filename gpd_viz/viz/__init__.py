@@ -1,0 +1,5 @@
+"""The viser web app: draws a scene (obstacles, the Panda at start, a ghost at the goal) for a browser.
+
+``scene_view`` turns a :class:`gpd_viz.scene.Scene` into viser scene nodes and a camera
+view; ``app`` is the server, its GUI panel and the command line.
+"""

@@ -1,0 +1,156 @@
+"""The viser server: the scene view, a panel to pick a scene and read about it, start-up checks.
+
+Start-up problems (bad scene file, port taken) end the program with one line on stderr
+and exit status 2. Once serving, a bad scene picked in the panel is reported there and
+the previous scene stays on screen.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import viser
+
+from ..scene import JointGoal, Scene, SceneError, load_scene
+from .scene_view import PreparedScene, SceneView, frame_camera, prepare
+
+EXIT_USAGE = 2
+
+
+class StartupError(Exception):
+    """A reason the server cannot start, phrased for the user."""
+
+
+def scene_choices(scenes_dir: Path, first: Path) -> dict[str, Path]:
+    """Dropdown labels to files: ``scenes_dir/*.json`` by file name, plus ``first`` if it lives elsewhere."""
+    choices = {path.name: path for path in sorted(scenes_dir.glob("*.json"))}
+    for label, path in choices.items():
+        if path.resolve() == first.resolve():
+            return {label: path, **choices}  # the start-up scene is the dropdown's initial value
+    return {str(first): first, **choices}
+
+
+def check_port_free(host: str, port: int) -> None:
+    """Raise StartupError if nothing can listen on host:port.
+
+    viser silently moves to the next free port instead, which would leave the printed
+    URL (and any bookmark) pointing at whatever already holds the port.
+    """
+    try:
+        # create_server sets SO_REUSEADDR like viser's asyncio server does, so a port
+        # in TIME_WAIT counts as free and only a live listener counts as taken.
+        with socket.create_server((host, port)):
+            pass
+    except OSError as e:
+        if e.errno == errno.EADDRINUSE:
+            raise StartupError(f"port {port} on {host} is already in use; pick another with --port") from None
+        raise StartupError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
+
+
+def _format_joints(joints) -> str:
+    return "(" + ", ".join(f"{float(v):.2f}" for v in joints) + ")"
+
+
+def status_markdown(prepared: PreparedScene, label: str) -> str:
+    scene = prepared.scene
+    kinds = Counter(type(obstacle).__name__.lower() for obstacle in scene.obstacles)
+    breakdown = ", ".join(f"{kind}: {n}" for kind, n in kinds.items())
+    lines = [f"**Scene:** {scene.name} (`{label}`)",
+             f"**Obstacles:** {len(scene.obstacles)}" + (f" ({breakdown})" if breakdown else ""),
+             f"**Start:** {_format_joints(scene.start)}"]
+    if isinstance(scene.goal, JointGoal):
+        lines.append(f"**Goal:** joints {_format_joints(scene.goal.joints)} (green ghost)")
+    else:
+        position = ", ".join(f"{v:.3f}" for v in scene.goal.position)
+        lines.append(f"**Goal:** `{scene.goal.link}` at ({position}) (axes)")
+        if prepared.goal_joints is not None:
+            lines.append(f"**Goal IK:** {_format_joints(prepared.goal_joints)} (green ghost)")
+        else:
+            lines.append(f"**Goal IK:** none found: {prepared.goal_problem}")
+    # Two trailing spaces: a markdown line break, so each field gets its own line.
+    return "  \n".join(lines)
+
+
+def error_markdown(error: SceneError, label: str, showing: Scene) -> str:
+    return (f"**Could not load `{label}`**  \n`{error}`  \n\n"
+            f"Still showing **{showing.name}**.")
+
+
+class App:
+    """The GUI panel and the drawn scene of one server."""
+
+    def __init__(self, server: viser.ViserServer, choices: dict[str, Path], label: str, prepared: PreparedScene):
+        self._server = server
+        self._choices = choices
+        # Dropdown and connect callbacks run on viser's thread pool: one scene change at a time.
+        self._lock = threading.Lock()
+        self._view = SceneView(server)
+        server.scene.set_up_direction("+z")
+        self._dropdown = server.gui.add_dropdown("Scene", tuple(choices), initial_value=label)
+        self._status = server.gui.add_markdown("")
+        self._show(prepared, label)
+        self._dropdown.on_update(lambda event: self.select(event.target.value))
+        # viser's default camera sits far away and shows the Panda tiny: frame the scene
+        # for every browser tab as it connects.
+        server.on_client_connect(self._frame_client)
+
+    @property
+    def prepared(self) -> PreparedScene:
+        return self._prepared
+
+    @property
+    def status(self) -> str:
+        return self._status.content
+
+    def select(self, label: str) -> None:
+        """Show the scene file behind a dropdown label, or the reason it cannot be shown."""
+        with self._lock:
+            try:
+                prepared = prepare(load_scene(self._choices[label]))
+            except SceneError as e:
+                self._status.content = error_markdown(e, label, self._prepared.scene)
+                return
+            self._show(prepared, label)
+            for client in self._server.get_clients().values():
+                frame_camera(client.camera, prepared)
+
+    def _show(self, prepared: PreparedScene, label: str) -> None:
+        self._prepared = prepared
+        self._view.show(prepared)
+        self._status.content = status_markdown(prepared, label)
+
+    def _frame_client(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            frame_camera(client.camera, self._prepared)
+
+
+def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir: Path = Path("scenes")) -> int:
+    """Serve the scene until interrupted; returns the exit status."""
+    try:
+        prepared = prepare(load_scene(scene_path))
+        check_port_free(host, port)
+    except (SceneError, StartupError) as e:
+        print(f"gpd_viz: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    server = viser.ViserServer(host=host, port=port, label="gpd_viz")
+    if server.get_port() != port:  # someone took the port between the check and viser binding it
+        server.stop()
+        print(f"gpd_viz: error: port {port} on {host} is already in use; pick another with --port", file=sys.stderr)
+        return EXIT_USAGE
+    choices = scene_choices(scenes_dir, scene_path)
+    App(server, choices, next(iter(choices)), prepared)
+    print(f"gpd_viz: showing {prepared.scene.name} at http://{host}:{port}", flush=True)
+    try:
+        while True:
+            time.sleep(3600)  # viser serves from its own threads
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return 0

@@ -1,0 +1,244 @@
+"""One scene drawn in viser: obstacles, the Panda at the start, a translucent ghost at the goal.
+
+Everything about a scene that can fail (reading the robot's URDF, IK for a pose goal)
+happens in :func:`prepare`, before anything is sent to a browser, so a bad scene never
+leaves a half-drawn view. :class:`SceneView` then only draws, and :func:`frame_camera`
+points a client's camera at the result.
+
+Scenes store quaternions in x y z w order, viser wants w x y z: every conversion goes
+through :func:`wxyz_from_xyzw`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import viser
+import viser.transforms as vtf
+import yourdfpy
+from viser.extras import ViserUrdf
+
+from ..collision import SphereChecker
+from ..robot import ARM_JOINTS, IKError, Robot, panda_urdf_path
+from ..scene import Box, Cylinder, JointGoal, Obstacle, PoseGoal, Scene, SceneError, Sphere
+
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+OBSTACLE_COLORS = {Box: (196, 168, 132), Cylinder: (150, 160, 176), Sphere: (206, 128, 112)}
+GHOST_COLOR = (70, 200, 120)
+GHOST_OPACITY = 0.35
+# Link origins sit inside the links; pad them so the outline covers the meshes too
+# (the hand and fingers reach about 0.1 m past the last origin).
+LINK_MARGIN = 0.15
+UP = np.array([0.0, 0.0, 1.0])
+# Where the camera looks from: behind the robot, to its left and well above. Shelves,
+# cubbies and drawers stand in front of the robot (+x) and open towards it, so this
+# looks into them over the robot's shoulder; from the front or the side their walls
+# would hide the arm.
+VIEW_DIRECTION = np.array([-0.8, 0.7, 0.9]) / np.linalg.norm([-0.8, 0.7, 0.9])
+CAMERA_FOV = math.radians(50)  # vertical; viser's default 75 degrees distorts the scene's edges
+FRAME_MARGIN = 1.1  # distance factor: a little room around the outline
+
+
+def wxyz_from_xyzw(quaternion_xyzw) -> tuple[float, float, float, float]:
+    x, y, z, w = quaternion_xyzw
+    return (w, x, y, z)
+
+
+@functools.lru_cache(maxsize=4)
+def load_urdf(path: str) -> yourdfpy.URDF:
+    """The URDF with its visual meshes; ``package://`` names resolve against the URDF's folder.
+
+    Cached: loading the Panda's meshes takes seconds, and the arm and the goal ghost
+    of every scene share one model (ViserUrdf only reads it, except in ``update_cfg``).
+    """
+    folder = Path(path).parent
+
+    def resolve(fname: str) -> str:  # yourdfpy passes the name as the keyword ``fname``
+        # pybullet_data's panda.urdf names its meshes package://meshes/..., relative to itself.
+        prefix = "package://"
+        if fname.startswith(prefix):
+            fname = fname[len(prefix):]
+        return str(folder / fname)
+
+    return yourdfpy.URDF.load(path, filename_handler=resolve)
+
+
+@dataclass(frozen=True)
+class PreparedScene:
+    """A scene checked against the robot, with all that drawing it needs."""
+
+    scene: Scene
+    urdf: yourdfpy.URDF
+    goal_joints: np.ndarray | None  # (7,); None when IK found no solution for a pose goal
+    goal_problem: str | None  # why goal_joints is None
+    outline: np.ndarray  # (N, 3) points whose convex hull holds the robot (at start and goal) and obstacles
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.outline.min(axis=0), self.outline.max(axis=0)
+
+
+def prepare(scene: Scene) -> PreparedScene:
+    """Load the scene's robot, solve its goal, outline it. Raises SceneError for an unusable robot."""
+    urdf_path = str(scene.robot.urdf or panda_urdf_path())
+    try:
+        robot = Robot(urdf_path, finger_opening=scene.robot.finger_opening, dtype=torch.float64)
+        urdf = load_urdf(urdf_path)
+    # What reading a URDF raises: a missing file, not a Panda, bad XML (lxml's errors are SyntaxErrors).
+    except (OSError, ValueError, SyntaxError) as e:
+        raise SceneError(scene.source, "robot.urdf", f"cannot load {urdf_path}: {e}") from None
+    goal_joints, goal_problem = _goal_joints(robot, scene)
+    configurations = [np.asarray(scene.start)] + ([goal_joints] if goal_joints is not None else [])
+    link_origins = robot.link_transforms(torch.tensor(np.stack(configurations)))[..., :3, 3].reshape(-1, 3).numpy()
+    corners = [_box_corners(origin, np.eye(3), np.full(3, LINK_MARGIN)) for origin in link_origins]
+    corners += [_box_corners(np.asarray(o.position), _rotation(o.quaternion_xyzw), _half_size(o))
+                for o in scene.obstacles]
+    return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners))
+
+
+def _goal_joints(robot: Robot, scene: Scene) -> tuple[np.ndarray | None, str | None]:
+    goal = scene.goal
+    if isinstance(goal, JointGoal):
+        return np.asarray(goal.joints), None
+    assert isinstance(goal, PoseGoal)
+    try:
+        robot.link_index(goal.link)
+    except ValueError as e:
+        raise SceneError(scene.source, "goal.link", str(e)) from None
+    # The scene's own candidates first, then the start, and only collision-free
+    # solutions: the ghost should look like a goal the planner could reach.
+    seeds = torch.tensor([*goal.candidates, scene.start], dtype=robot.dtype)
+    try:
+        q = robot.ik(goal.position, goal.quaternion_xyzw, link=goal.link, seeds=seeds, near=seeds[-1],
+                     valid=SphereChecker(scene, robot).valid, generator=torch.Generator().manual_seed(0))
+    except IKError as e:
+        return None, str(e)
+    return q.numpy(), None
+
+
+def _rotation(quaternion_xyzw) -> np.ndarray:
+    return vtf.SO3(np.asarray(wxyz_from_xyzw(quaternion_xyzw))).as_matrix()
+
+
+def _half_size(obstacle: Obstacle) -> np.ndarray:
+    """Half the edges of the obstacle's box in its own frame."""
+    if isinstance(obstacle, Box):
+        return np.asarray(obstacle.size) / 2
+    if isinstance(obstacle, Cylinder):
+        return np.array([obstacle.radius, obstacle.radius, obstacle.height / 2])
+    return np.full(3, obstacle.radius)
+
+
+def _box_corners(center: np.ndarray, rotation: np.ndarray, half_size: np.ndarray) -> np.ndarray:
+    """The 8 corners (8, 3) of a box in the world."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    return center + (signs * half_size) @ rotation.T
+
+
+def urdf_configuration(urdf: yourdfpy.URDF, arm_joints, finger_opening: float) -> np.ndarray:
+    """The URDF's actuated joint vector: the 7 arm joints, fingers at the given opening."""
+    values = dict(zip(ARM_JOINTS, map(float, arm_joints)))
+    values.update(dict.fromkeys(FINGER_JOINTS, finger_opening))
+    return np.array([values[name] for name in urdf.actuated_joint_names])
+
+
+class SceneView:
+    """What browsers show of a scene; :meth:`show` replaces the previous scene.
+
+    Obstacles, ground and goal frame are redrawn per scene. The two robots (the arm at
+    the start, the ghost at the goal) stay and only move: their meshes are megabytes,
+    sent again only when a scene brings another URDF.
+    """
+
+    SCENE_ROOT = "/scene"
+    ROBOT_ROOT = "/robot"
+    GHOST_ROOT = "/goal_robot"
+
+    def __init__(self, server: viser.ViserServer):
+        self._server = server
+        self._scene_root: viser.FrameHandle | None = None
+        self._robot_root: viser.FrameHandle | None = None
+        self._ghost_root: viser.FrameHandle | None = None
+        self._urdf: yourdfpy.URDF | None = None  # the model both robots were built from
+        self.robot: ViserUrdf | None = None  # the arm at the start configuration
+        self._ghost: ViserUrdf | None = None
+
+    def show(self, prepared: PreparedScene) -> None:
+        scene_api = self._server.scene
+        with self._server.atomic():  # clients switch from the old scene to the new one in one frame
+            if self._scene_root is not None:
+                self._scene_root.remove()  # removes every node below it too
+            self._scene_root = scene_api.add_frame(self.SCENE_ROOT, show_axes=False)
+            self._add_ground(prepared)
+            for index, obstacle in enumerate(prepared.scene.obstacles):
+                self._add_obstacle(f"{self.SCENE_ROOT}/obstacles/{index}", obstacle)
+            goal = prepared.scene.goal
+            if isinstance(goal, PoseGoal):
+                scene_api.add_frame(f"{self.SCENE_ROOT}/goal_pose", axes_length=0.12, axes_radius=0.006,
+                                    position=goal.position, wxyz=wxyz_from_xyzw(goal.quaternion_xyzw))
+            if prepared.urdf is not self._urdf:
+                self._add_robots(prepared.urdf)
+            opening = prepared.scene.robot.finger_opening
+            # Both robots share one URDF model; update_cfg poses it, then reads it.
+            self.robot.update_cfg(urdf_configuration(prepared.urdf, prepared.scene.start, opening))
+            self._ghost_root.visible = prepared.goal_joints is not None
+            if prepared.goal_joints is not None:
+                self._ghost.update_cfg(urdf_configuration(prepared.urdf, prepared.goal_joints, opening))
+
+    def _add_robots(self, urdf: yourdfpy.URDF) -> None:
+        scene_api = self._server.scene
+        for root in (self._robot_root, self._ghost_root):
+            if root is not None:
+                root.remove()
+        self._robot_root = scene_api.add_frame(self.ROBOT_ROOT, show_axes=False)
+        self.robot = ViserUrdf(self._server, urdf, root_node_name=self.ROBOT_ROOT)
+        self._ghost_root = scene_api.add_frame(self.GHOST_ROOT, show_axes=False)
+        self._ghost = ViserUrdf(self._server, urdf, root_node_name=self.GHOST_ROOT,
+                                mesh_color_override=(*GHOST_COLOR, GHOST_OPACITY))
+        self._urdf = urdf
+
+    def _add_ground(self, prepared: PreparedScene) -> None:
+        # A square grid on z = 0 around the robot base, just large enough for the scene.
+        reach = np.abs(prepared.outline[:, :2]).max()
+        size = 2 * math.ceil(reach * 2 + 0.5) / 2  # whole half-metres past the scene
+        self._server.scene.add_grid(f"{self.SCENE_ROOT}/ground", width=size, height=size, cell_size=0.1,
+                                    section_size=0.5)
+
+    def _add_obstacle(self, name: str, obstacle: Obstacle) -> None:
+        scene_api = self._server.scene
+        color = OBSTACLE_COLORS[type(obstacle)]
+        pose = dict(position=obstacle.position, wxyz=wxyz_from_xyzw(obstacle.quaternion_xyzw))
+        if isinstance(obstacle, Box):
+            scene_api.add_box(name, color=color, dimensions=obstacle.size, **pose)
+        elif isinstance(obstacle, Cylinder):
+            # viser's cylinder, like the scene's, is centred with its axis along local z.
+            scene_api.add_cylinder(name, radius=obstacle.radius, height=obstacle.height, color=color, **pose)
+        else:
+            scene_api.add_icosphere(name, radius=obstacle.radius, color=color, **pose)
+
+
+def frame_camera(camera: viser.CameraHandle, prepared: PreparedScene) -> None:
+    """Point a client's camera so the scene's outline just fits its view, +z up."""
+    low, high = prepared.bounds
+    center = (low + high) / 2
+    forward = -VIEW_DIRECTION
+    right = np.cross(forward, UP)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_vertical = math.tan(CAMERA_FOV / 2)
+    tan_horizontal = tan_vertical * camera.aspect
+    # A point at offset o from the centre, seen from center - d * forward, is at depth
+    # d + o.forward; it is in view once |o.right| <= depth * tan_horizontal (same for up).
+    offsets = prepared.outline - center
+    depth_needed = np.maximum(np.abs(offsets @ right) / tan_horizontal, np.abs(offsets @ up) / tan_vertical)
+    distance = FRAME_MARGIN * float(np.max(depth_needed - offsets @ forward))
+    with camera.client.atomic():
+        camera.fov = CAMERA_FOV
+        camera.up_direction = UP
+        camera.position = center - distance * forward
+        camera.look_at = center  # after position: setting position moves look_at along with it

@@ -1,0 +1,212 @@
+"""The viser app end to end: start-up errors, and what a headless Chromium actually renders.
+
+The app runs as a subprocess (``python app.py``) on a free port, exactly as a user
+starts it. Browser tests need Debian's chromium at /usr/bin/chromium (Playwright's
+own browser download is not used) and are skipped without it.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update"]
+# Software WebGL is fill-rate bound, so pages are small: the screenshot that is looked at
+# is big enough to judge the framing, the others just big enough for the panel.
+VIEWPORT = {"width": 800, "height": 500}
+SMALL_VIEWPORT = {"width": 560, "height": 400}
+READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+START_TIMEOUT = 60.0  # s: importing torch and loading the Panda's meshes takes a few seconds
+RENDER_TIMEOUT = 30.0  # s: software WebGL is slow to draw the first frames
+
+needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(),
+                                    reason=f"{CHROMIUM} is missing (apt-get install chromium)")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def write_scene(path: Path, name: str, obstacles: list, goal: dict) -> Path:
+    path.write_text(json.dumps({"name": name, "robot": {"finger_opening": 0.04}, "obstacles": obstacles,
+                                "start": READY, "goal": goal}))
+    return path
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory) -> Path:
+    """A folder for the dropdown: a shelf (one obstacle of each kind), a pose goal, a broken file."""
+    folder = tmp_path_factory.mktemp("scenes")
+    write_scene(folder / "shelf.json", "test shelf", [
+        {"type": "box", "name": "table", "position": [0.6, 0.0, 0.2], "quaternion_xyzw": [0, 0, 0, 1],
+         "size": [0.4, 0.8, 0.4]},
+        {"type": "cylinder", "name": "post", "position": [0.5, -0.45, 0.4], "quaternion_xyzw": [0, 0, 0, 1],
+         "radius": 0.04, "height": 0.8},
+        {"type": "sphere", "name": "ball", "position": [0.55, 0.25, 0.5], "radius": 0.08},
+    ], {"joints": [0.6, 0.3, 0.0, -1.9, 0.0, 2.2, 0.785]})
+    write_scene(folder / "pose.json", "pose goal", [],
+                {"position": [0.5, 0.2, 0.4], "quaternion_xyzw": [1, 0, 0, 0]})
+    (folder / "broken.json").write_text('{"name": ')
+    return folder
+
+
+def run_app(*args: str) -> subprocess.CompletedProcess:
+    """The app run to completion: for start-ups that must fail."""
+    return subprocess.run([sys.executable, str(ROOT / "app.py"), *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=START_TIMEOUT)
+
+
+@pytest.fixture(scope="module")
+def app_url(scenes, tmp_path_factory):
+    """The app serving shelf.json on a free port; its URL once it says it is serving."""
+    port = free_port()
+    logs = tmp_path_factory.mktemp("app")
+    # Output to files, not pipes: nobody reads a pipe while the tests run, and a full one would stall the app.
+    with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
+        process = subprocess.Popen([sys.executable, str(ROOT / "app.py"), "--scene", str(scenes / "shelf.json"),
+                                    "--scenes-dir", str(scenes), "--port", str(port)],
+                                   cwd=ROOT, stdout=out, stderr=err)
+    deadline = time.monotonic() + START_TIMEOUT
+    while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
+        if process.poll() is not None:
+            pytest.fail(f"app exited with {process.returncode}: {(logs / 'stderr.txt').read_text()}")
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"app did not start within {START_TIMEOUT} s")
+        time.sleep(0.2)
+    yield f"http://127.0.0.1:{port}"
+    process.terminate()
+    process.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+def colour_counts(png: bytes) -> dict[str, int]:
+    """Pixels of the colours only the scene has, plus overall measures of a non-blank image.
+
+    The thresholds in the tests are far above what the page's own widgets (the green
+    "connected" icon, the orange notice bar, the axes gizmo) contribute.
+    """
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    quantized = (rgb // 16).reshape(-1, 3)
+    return {
+        "distinct": len(np.unique(quantized, axis=0)),
+        "std": int(rgb.std()),
+        "ghost": int(((g > r + 40) & (g > b + 20)).sum()),  # the translucent green goal robot
+        "obstacles": int(((r > b + 40) & (r > 100)).sum()),  # tan box, red sphere
+    }
+
+
+def scene_drawn(counts: dict[str, int]) -> bool:
+    return (counts["distinct"] >= 40 and counts["std"] >= 15 and counts["ghost"] >= 1000
+            and counts["obstacles"] >= 4000)
+
+
+def open_app(browser, url: str, viewport: dict = VIEWPORT):
+    page = browser.new_page(viewport=viewport)
+    page.goto(url)
+    page.wait_for_selector("canvas", timeout=RENDER_TIMEOUT * 1000)
+    page.get_by_text("Obstacles:").wait_for(timeout=RENDER_TIMEOUT * 1000)
+    return page
+
+
+def wait_for_scene(page) -> tuple[bytes, dict[str, int]]:
+    """Screenshots until the scene shows (meshes arrive and draw after the panel)."""
+    page.bring_to_front()  # a background tab draws no frames, and its screenshot waits for one
+    deadline = time.monotonic() + RENDER_TIMEOUT
+    while True:
+        png = page.screenshot()
+        counts = colour_counts(png)
+        if scene_drawn(counts) or time.monotonic() > deadline:
+            return png, counts
+        time.sleep(0.5)
+
+
+@needs_chromium
+def test_page_renders_scene_and_panel(browser, app_url, tmp_path):
+    page = open_app(browser, app_url)
+    png, counts = wait_for_scene(page)
+    (tmp_path / "app.png").write_bytes(png)
+    assert scene_drawn(counts), f"scene not visible in {tmp_path / 'app.png'}: {counts}"
+    assert page.get_by_text("test shelf").count() >= 1
+    assert page.get_by_text("box: 1, cylinder: 1, sphere: 1").count() == 1
+    page.close()
+
+
+@needs_chromium
+def test_two_pages_render_at_once(browser, app_url, tmp_path):
+    pages = [open_app(browser, app_url, SMALL_VIEWPORT) for _ in range(2)]
+    for index, page in enumerate(pages):
+        png, counts = wait_for_scene(page)
+        (tmp_path / f"page{index}.png").write_bytes(png)
+        assert scene_drawn(counts), f"page {index} did not draw the scene: {counts}"
+    for page in pages:
+        page.close()
+
+
+@needs_chromium
+def test_dropdown_switches_scene_and_survives_a_broken_one(browser, app_url):
+    page = open_app(browser, app_url, SMALL_VIEWPORT)
+
+    def choose(label: str) -> None:
+        page.get_by_role("combobox", name="Scene").click()  # Mantine's select opens its option list
+        page.get_by_role("option", name=label).click()
+
+    choose("broken.json")
+    page.get_by_text("Could not load").wait_for(timeout=10_000)
+    assert page.get_by_text("invalid JSON").count() == 1
+    assert page.get_by_text("Still showing").count() == 1
+    choose("pose.json")  # the server is still there and still switches
+    page.get_by_text("pose goal").wait_for(timeout=30_000)
+    assert page.get_by_text("Goal IK:").count() == 1
+    choose("shelf.json")  # leave the shared server as the other tests expect it
+    page.get_by_text("test shelf").wait_for(timeout=30_000)
+    page.close()
+
+
+def test_missing_scene_exits_2_with_one_line(tmp_path):
+    missing = tmp_path / "nope.json"
+    result = run_app("--scene", str(missing), "--port", str(free_port()))
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [f"gpd_viz: error: {missing}: file not found"]
+
+
+def test_malformed_scene_exits_2_with_one_line(scenes):
+    result = run_app("--scene", str(scenes / "broken.json"), "--port", str(free_port()))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "broken.json: invalid JSON" in lines[0], lines
+
+
+def test_port_in_use_exits_2_with_one_line(scenes):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = run_app("--scene", str(scenes / "shelf.json"), "--port", str(port))
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"gpd_viz: error: port {port} on 127.0.0.1 is already in use; pick another with --port"]

@@ -1,0 +1,68 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, SCENES, benchmarks_or_skip
+from test_scene import VALID
+
+
+def run(*args):
+    result = subprocess.run([sys.executable, "-m", "gpd_viz", *args, "-q"], capture_output=True, text=True,
+                            cwd=ROOT, timeout=600)
+    return result.returncode, result.stdout, result.stderr
+
+
+def test_check_bundled_scenes():
+    code, out, err = run("check", str(SCENES))
+    assert code == 0, out + err
+    assert out.strip().splitlines()[-1] == "valid: 3/3"
+    assert "Traceback" not in err and "pybullet build time" not in out
+
+
+def write(tmp_path, name, data):
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_check_reports_bad_problems_and_goes_on(tmp_path):
+    colliding = dict(VALID, obstacles=[{"type": "sphere", "name": "ball", "position": [0.307, 0.0, 0.59],
+                                        "radius": 0.1}])
+    out_of_limits = dict(VALID, goal={"joints": [0, 0, 0, 0.5, 0, 1.6, 0.785]})
+    write(tmp_path, "a_ok.json", VALID)
+    write(tmp_path, "b_collides.json", colliding)
+    write(tmp_path, "c_limits.json", out_of_limits)
+    (tmp_path / "d_broken.json").write_text("{")
+    write(tmp_path, "e_negative.json", dict(VALID, obstacles=[dict(VALID["obstacles"][2], radius=-1)]))
+    code, out, err = run("check", str(tmp_path))
+    lines = out.strip().splitlines()
+    assert code == 1 and lines[-1] == "valid: 1/5", out
+    assert any("b_collides" in line and "start: " in line and "collides with obstacle 'ball'" in line for line in lines)
+    assert any("c_limits" in line and "goal: joint limit: panda_joint4 = 0.5000" in line for line in lines)
+    assert any("d_broken.json: invalid JSON" in line for line in lines)
+    assert any("e_negative.json: obstacles[0].radius: must be positive" in line for line in lines)
+    assert "Traceback" not in err
+
+
+def test_check_missing_path_is_one_clear_line():
+    code, out, err = run("check", "no/such/place")
+    assert code == 1 and "error: no/such/place: no such file or folder" in out
+    assert out.strip().splitlines()[-1] == "valid: 0/1" and "Traceback" not in err
+
+
+def test_unreachable_pose_goal_is_reported(tmp_path):
+    far = dict(VALID, goal={"position": [1.5, 0.0, 0.3], "quaternion_xyzw": [1, 0, 0, 0]})
+    code, out, _ = run("check", str(write(tmp_path, "far.json", far)))
+    assert code == 1 and "goal: no IK solution for panda_hand" in out
+
+
+@pytest.mark.slow
+def test_check_motionbenchmaker():
+    code, out, err = run("check", str(benchmarks_or_skip() / "motionbenchmaker"))
+    lines = out.strip().splitlines()
+    good, total = map(int, lines[-1].removeprefix("valid: ").split("/"))
+    assert total == 300 and good >= 297, out
+    # the one goal beyond a joint limit is reported as such
+    assert any("table_pick_panda/0049" in line and "joint limit: panda_joint4" in line for line in lines)

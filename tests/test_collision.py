@@ -1,0 +1,111 @@
+import numpy as np
+import pytest
+import torch
+
+from conftest import SCENES
+from gpd_viz.collision import MAX_STEP, ExactChecker, SphereChecker, densify
+from gpd_viz.robot import READY, Robot
+from gpd_viz.scene import Box, JointGoal, Scene, load_scene
+
+
+def hand_position(q=READY):
+    return Robot().link_pose(torch.tensor(q))[:3, 3].tolist()
+
+
+def scene_with(*obstacles, opening=0.04):
+    from gpd_viz.scene import RobotSetup
+    return Scene("t", tuple(obstacles), READY, JointGoal(READY), RobotSetup(None, opening))
+
+
+def test_densify_bounds_the_joint_step():
+    path = np.array([READY, np.array(READY) + 0.5, np.array(READY) + [0.03, 0, 0, 0, 0, 0, 0]])
+    samples, segment = densify(path)
+    assert np.abs(np.diff(samples, axis=0)).max() <= MAX_STEP + 1e-12
+    assert np.allclose(samples[0], path[0]) and np.allclose(samples[-1], path[-1])
+    assert segment[0] == 0 and segment[-1] == 1 and set(segment) == {0, 1}
+    with pytest.raises(ValueError):
+        densify(np.zeros((3, 6)))
+
+
+def test_exact_checker_names_link_and_obstacle():
+    block = Box("block", tuple(hand_position()), (0, 0, 0, 1), (0.1, 0.1, 0.1))
+    with ExactChecker(scene_with(block)) as checker:
+        reason = checker.config_problem(READY)
+        assert reason is not None and "collides with obstacle 'block'" in reason and "mm deep" in reason
+        assert checker.config_problem([0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]) is None
+
+
+def test_exact_checker_self_collision_and_limits():
+    with ExactChecker(scene_with()) as checker:
+        assert checker.config_problem(READY) is None
+        folded = [0.0, 1.0, 0.0, -3.0, 0.0, 0.0, 0.0]  # forearm folded back onto the upper arm
+        reason = checker.config_problem(folded)
+        assert reason is not None and reason.startswith("self-collision")
+        bad = list(READY)
+        bad[3] = 0.2
+        assert "joint limit: panda_joint4 = 0.2000 outside [-3.1416, 0.0000]" == checker.config_problem(bad)
+        assert "not finite" in checker.config_problem([np.nan] * 7)
+
+
+def test_check_path_reports_first_bad_waypoint():
+    target = np.array(READY)
+    target[0] = 1.5
+    block_q = np.array(READY)
+    block_q[0] = 1.0  # the hand passes through here on the way
+    block = Box("wall", tuple(hand_position(block_q)), (0, 0, 0, 1), (0.05, 0.05, 0.05))
+    path = np.linspace(READY, target, 6)
+    with ExactChecker(scene_with(block)) as checker:
+        verdict = checker.check_path(path)
+        assert not verdict.valid and "'wall'" in verdict.reason
+        first = verdict.config[0]
+        assert 0.0 < first < 1.0 and verdict.waypoint == int(first // 0.3)  # waypoints every 0.3 rad
+        assert checker.collision(verdict.config) is not None
+        before = np.array(verdict.config)
+        before[0] -= MAX_STEP
+        assert checker.collision(before) is None  # it is the first bad sample
+        ok = checker.check_path(path[:2])
+        assert ok.valid and ok.checked == round(0.3 / MAX_STEP) + 1
+
+
+def test_finger_opening_changes_the_verdict():
+    """A box between the fingers fits with the hand open wide (0.065) but not at 0.01."""
+    robot = Robot(finger_opening=0.065)
+    tip = robot.link_pose(torch.tensor(READY), "panda_grasptarget")
+    thin = Box("thin", tuple(tip[:3, 3].tolist()), (0, 0, 0, 1), (0.07, 0.07, 0.02))
+    with ExactChecker(scene_with(thin, opening=0.065)) as wide:
+        assert wide.config_problem(READY) is None
+    with ExactChecker(scene_with(thin, opening=0.01)) as narrow:
+        assert "finger collides with obstacle 'thin'" in narrow.config_problem(READY)
+
+
+@pytest.mark.parametrize("name", ["dresser", "tabletop", "cubby"])
+def test_sphere_checker_agrees_with_pybullet_and_errs_on_the_safe_side(name):
+    scene = load_scene(SCENES / f"{name}.json")
+    robot = Robot(finger_opening=scene.robot.finger_opening)
+    spheres = SphereChecker(scene, robot)
+    g = torch.Generator().manual_seed(0)
+    q = robot.lower + (robot.upper - robot.lower) * torch.rand(600, 7, generator=g)
+    sphere_obstacle = (spheres.obstacle_distance(q) < 0).flatten(-2).any(-1).numpy()
+    sphere_self = (spheres.self_distance(q) < 0).any(-1).numpy()
+    exact_obstacle, exact_self = np.zeros(len(q), bool), np.zeros(len(q), bool)
+    with ExactChecker(scene, robot) as exact:
+        for k, row in enumerate(q.numpy()):
+            reason = exact.collision(row) or ""
+            exact_obstacle[k], exact_self[k] = "obstacle" in reason, reason.startswith("self")
+    # Safe side: whatever pybullet finds in collision, the spheres find too.
+    assert not (exact_obstacle & ~sphere_obstacle).any()
+    assert not (exact_self & ~sphere_self & ~exact_obstacle).any()
+    agreement = (exact_obstacle == sphere_obstacle).mean()
+    assert exact_obstacle.sum() > 20 and agreement > 0.9, agreement
+
+
+def test_sphere_checker_gradients_push_out_of_collision():
+    block = Box("block", tuple(hand_position()), (0, 0, 0, 1), (0.1, 0.1, 0.1))
+    robot = Robot()
+    checker = SphereChecker(scene_with(block), robot)
+    q = torch.tensor([READY], requires_grad=True)
+    depth = lambda x: (-checker.obstacle_distance(x)).clamp_min(0).sum()  # noqa: E731
+    depth(q).backward()
+    moved = (q - 0.05 * q.grad / q.grad.norm()).detach()
+    assert depth(moved) < depth(q.detach())
+    assert checker.in_collision(q).item() and not checker.valid(q).item()

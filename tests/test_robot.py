@@ -1,0 +1,147 @@
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from gpd_viz._silence import import_pybullet, silenced
+from gpd_viz.geometry import matrix_to_quaternion_xyzw
+from gpd_viz.robot import READY, SPHERES_FILE, IKError, Robot, panda_urdf_path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+
+
+def random_q(robot, n, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return robot.lower + (robot.upper - robot.lower) * torch.rand(n, 7, generator=g, dtype=robot.dtype)
+
+
+def test_fk_matches_pytorch_kinematics():
+    import pytorch_kinematics as pk
+
+    robot = Robot(finger_opening=0.065)
+    q = random_q(robot, 200)
+    with silenced():
+        chain = pk.build_chain_from_urdf(panda_urdf_path().read_bytes())
+    ref = chain.forward_kinematics(torch.cat([q, torch.full((200, 2), 0.065)], dim=1))
+    ours = robot.link_transforms(q)
+    assert ours.shape == (200, len(robot.link_names), 4, 4)
+    for k, name in enumerate(robot.link_names):
+        assert torch.allclose(ours[:, k], ref[name].get_matrix(), atol=2e-6), name
+
+
+def test_fk_matches_pybullet_link_frames():
+    pb = import_pybullet()
+    robot = Robot(finger_opening=0.04, dtype=torch.float64)
+    client = pb.connect(pb.DIRECT)
+    try:
+        body = pb.loadURDF(str(panda_urdf_path()), useFixedBase=True, physicsClientId=client)
+        index = {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+                 for j in range(pb.getNumJoints(body, physicsClientId=client))}
+        for q in random_q(robot, 20, seed=1):
+            for j, v in enumerate(q.tolist()):
+                pb.resetJointState(body, j, v, physicsClientId=client)
+            for finger in (9, 10):
+                pb.resetJointState(body, finger, 0.04, physicsClientId=client)
+            ours = robot.link_transforms(q)
+            for name in ("panda_link3", "panda_link7", "panda_hand", "panda_leftfinger", "panda_rightfinger"):
+                state = pb.getLinkState(body, index[name], computeForwardKinematics=True, physicsClientId=client)
+                t = ours[robot.link_index(name)]
+                assert np.allclose(t[:3, 3].numpy(), state[4], atol=1e-6), name
+                quat = matrix_to_quaternion_xyzw(t[:3, :3]).numpy()
+                assert min(np.abs(quat - state[5]).max(), np.abs(quat + state[5]).max()) < 1e-6, name
+    finally:
+        pb.disconnect(client)
+
+
+def test_batch_shapes_and_devices():
+    robot = Robot()
+    q = random_q(robot, 6).reshape(2, 3, 7)
+    assert robot.spheres(q).shape == (2, 3, len(robot.sphere_radii), 3)
+    assert robot.link_pose(q).shape == (2, 3, 4, 4)
+    with pytest.raises(ValueError, match=r"\(\.\.\., 7\)"):
+        robot.link_transforms(torch.zeros(3, 6))
+
+
+def test_jacobian_matches_finite_differences():
+    robot = Robot(dtype=torch.float64)
+    q = random_q(robot, 5, seed=2)
+    pose, jac = robot.jacobian(q)
+    eps = 1e-6
+    for i in range(7):
+        dq = torch.zeros(7, dtype=torch.float64)
+        dq[i] = eps
+        plus, minus = robot.link_pose(q + dq), robot.link_pose(q - dq)
+        v = (plus[:, :3, 3] - minus[:, :3, 3]) / (2 * eps)
+        dr = (plus[:, :3, :3] - minus[:, :3, :3]) / (2 * eps) @ pose[:, :3, :3].transpose(-1, -2)
+        w = torch.stack([dr[:, 2, 1], dr[:, 0, 2], dr[:, 1, 0]], dim=-1)  # skew part: angular velocity
+        assert torch.allclose(jac[:, :3, i], v, atol=1e-6) and torch.allclose(jac[:, 3:, i], w, atol=1e-6)
+
+
+def test_sphere_gradients_match_finite_differences():
+    robot = Robot(dtype=torch.float64)
+    q = random_q(robot, 3, seed=3).requires_grad_(True)
+    weights = torch.randn(3, len(robot.sphere_radii), 3, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda x: (robot.spheres(x) * weights).sum(), (q,))
+
+
+def test_spheres_cover_the_collision_hulls():
+    """Every point of each link's collision hull (as pybullet collides it) lies inside a sphere of that link."""
+    import trimesh
+    from fit_spheres import collision_hulls
+
+    robot = Robot(dtype=torch.float64)
+    hulls = collision_hulls(panda_urdf_path())
+    spheres = json.loads(SPHERES_FILE.read_text())["links"]
+    assert set(spheres) == set(hulls)
+    for link, hull in hulls.items():
+        points = np.concatenate([hull.vertices, trimesh.sample.sample_surface(hull, 5000, seed=123)[0]])
+        centers = np.array([s["center"] for s in spheres[link]])
+        radii = np.array([s["radius"] for s in spheres[link]])
+        outside = (np.linalg.norm(points[:, None] - centers[None], axis=-1) - radii[None]).min(axis=1)
+        assert outside.max() <= 1e-4, f"{link}: a hull point is {outside.max() * 1000:.2f} mm outside"
+    assert len(robot.sphere_radii) == sum(len(v) for v in spheres.values())
+
+
+def test_ik_reaches_poses_within_limits():
+    robot = Robot()
+    targets = robot.link_pose(random_q(robot, 4, seed=4))
+    for t in targets:
+        quat = matrix_to_quaternion_xyzw(t[:3, :3].double())
+        q = robot.ik(t[:3, 3], quat, seeds=torch.tensor([READY]), generator=torch.Generator().manual_seed(0))
+        assert robot.within_limits(q)
+        reached = robot.link_pose(q)
+        assert (reached[:3, 3] - t[:3, 3]).norm() < 1e-3
+        assert ((reached[:3, :3] * t[:3, :3]).sum() - 1) / 2 > np.cos(0.011)
+
+
+def test_ik_prefers_valid_solutions_nearest_the_start():
+    robot = Robot()
+    target = robot.link_pose(torch.tensor(READY))
+    quat = matrix_to_quaternion_xyzw(target[:3, :3].double())
+    near = torch.tensor(READY)
+    q = robot.ik(target[:3, 3], quat, near=near, num_seeds=64, generator=torch.Generator().manual_seed(0))
+    assert (q - near).abs().max() < 0.05  # the ready pose itself is among the solutions
+    # forbid solutions with joint 1 near zero: the answer must be another one
+    q2 = robot.ik(target[:3, 3], quat, near=near, num_seeds=128, valid=lambda s: s[:, 0].abs() > 0.5,
+                  generator=torch.Generator().manual_seed(0))
+    assert q2[0].abs() > 0.5
+
+
+def test_ik_errors_are_clear():
+    robot = Robot()
+    with pytest.raises(IKError, match="no IK solution for panda_hand"):
+        robot.ik([2.0, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0], num_seeds=16, iterations=50)
+    target = robot.link_pose(torch.tensor(READY))
+    quat = matrix_to_quaternion_xyzw(target[:3, :3].double())
+    with pytest.raises(IKError, match="none is valid"):
+        robot.ik(target[:3, 3], quat, num_seeds=16, valid=lambda s: torch.zeros(len(s), dtype=torch.bool))
+    with pytest.raises(ValueError, match="unknown link"):
+        robot.link_pose(torch.zeros(7), "gripper")
+
+
+def test_bad_urdf_path():
+    with pytest.raises(FileNotFoundError, match="nowhere.urdf"):
+        Robot("nowhere.urdf")
