@@ -1,0 +1,53 @@
+import subprocess
+import sys
+
+import numpy as np
+import torch
+
+from gpd_viz.collision import ExactChecker
+from gpd_viz.ompl_planner import plan
+from gpd_viz.robot import READY, Robot
+from gpd_viz.scene import Box, JointGoal, Scene
+
+GOAL = np.array(READY) + np.array([1.5, 0.3, 0, 0.4, 0, 0, 0])
+
+
+def wall_scene():
+    """A wall in the straight-line path of the hand between start and goal."""
+    robot = Robot()
+    mid = robot.link_pose(torch.tensor((np.array(READY) + GOAL) / 2, dtype=torch.float32))[:3, 3].tolist()
+    return Scene("wall", (Box("wall", tuple(mid), (0, 0, 0.38268343, 0.92387953), (0.04, 0.3, 0.5)),),
+                 READY, JointGoal(tuple(GOAL)))
+
+
+def test_rrt_connect_finds_a_valid_path_around_a_wall():
+    scene = wall_scene()
+    with ExactChecker(scene) as checker:
+        assert not checker.check_path(np.stack([READY, GOAL])).valid  # the straight line is blocked
+        result = plan(checker, READY, GOAL, time_limit=5.0, seed=1)
+        assert result.solved and result.failure is None and result.time_s < 10
+        assert np.allclose(result.path[0], READY) and np.allclose(result.path[-1], GOAL)
+        assert checker.check_path(result.path).valid
+
+
+def test_invalid_start_is_reported_not_planned():
+    scene = wall_scene()
+    with ExactChecker(scene) as checker:
+        bad = list(READY)
+        bad[3] = 0.5
+        result = plan(checker, bad, GOAL, time_limit=1.0)
+        assert not result.solved and result.failure.startswith("start invalid: joint limit: panda_joint4")
+
+
+def test_no_path_within_the_time_limit_is_a_failure():
+    with ExactChecker(wall_scene()) as checker:  # each motion check costs more than the limit
+        result = plan(checker, READY, GOAL, time_limit=1e-4, seed=0)
+        assert not result.solved and result.path is None and "no path found in 0.0001 s" in result.failure
+
+
+def test_ompl_is_quiet():
+    code = ("from tests.test_ompl_planner import *; from gpd_viz.collision import ExactChecker;"
+            "c = ExactChecker(wall_scene()); r = plan(c, READY, GOAL, time_limit=2.0, seed=1); print(r.solved)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "True", out.stdout + out.stderr
+    assert "leaked" not in out.stderr and "Info:" not in out.stdout + out.stderr, out.stderr
