@@ -83,37 +83,10 @@ def derivative_basis(
     return d.to(dtype=dtype, device=device)
 
 
-def velocity_basis(
-    degree: int = DEGREE,
-    horizon: int = HORIZON,
-    duration: float = 1.0,
-    dtype: torch.dtype = torch.float32,
-    device: torch.device | str | None = None,
-) -> torch.Tensor:
-    """`derivative_basis` of order 1: alpha @ D_1 = dq/dt at the waypoints."""
-    return derivative_basis(1, degree, horizon, duration, dtype, device)
-
-
-def acceleration_basis(
-    degree: int = DEGREE,
-    horizon: int = HORIZON,
-    duration: float = 1.0,
-    dtype: torch.dtype = torch.float32,
-    device: torch.device | str | None = None,
-) -> torch.Tensor:
-    """`derivative_basis` of order 2: alpha @ D_2 = d^2q/dt^2 at the waypoints."""
-    return derivative_basis(2, degree, horizon, duration, dtype, device)
-
-
-def jerk_basis(
-    degree: int = DEGREE,
-    horizon: int = HORIZON,
-    duration: float = 1.0,
-    dtype: torch.dtype = torch.float32,
-    device: torch.device | str | None = None,
-) -> torch.Tensor:
-    """`derivative_basis` of order 3: alpha @ D_3 = d^3q/dt^3 at the waypoints."""
-    return derivative_basis(3, degree, horizon, duration, dtype, device)
+# alpha @ D_r = d^r q / dt^r at the waypoints, for r = 1, 2, 3; same keyword arguments.
+velocity_basis = functools.partial(derivative_basis, 1)
+acceleration_basis = functools.partial(derivative_basis, 2)
+jerk_basis = functools.partial(derivative_basis, 3)
 
 
 @functools.lru_cache(maxsize=128)

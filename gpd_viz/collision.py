@@ -231,6 +231,22 @@ class SphereChecker:
         return self.robot.within_limits(q, LIMIT_TOL) & ~self.in_collision(q)
 
 
+def compare_with_exact(scene: Scene, robot: Robot, q: torch.Tensor) -> dict[str, np.ndarray]:
+    """Collisions of configurations q (K, 7) by the spheres and by pybullet, for measuring
+    the sphere model: boolean arrays ``sphere_obstacle``, ``exact_obstacle``,
+    ``sphere_self`` and ``exact_self`` of shape (K,)."""
+    spheres = SphereChecker(scene, robot)
+    with torch.no_grad():
+        out = {"sphere_obstacle": (spheres.obstacle_distance(q) < 0).flatten(-2).any(-1).cpu().numpy(),
+               "sphere_self": (spheres.self_distance(q) < 0).any(-1).cpu().numpy()}
+    reasons = []
+    with ExactChecker(scene, robot) as exact:
+        reasons = [exact.collision(row) or "" for row in q.double().cpu().numpy()]
+    out["exact_obstacle"] = np.array(["obstacle" in r for r in reasons])
+    out["exact_self"] = np.array([r.startswith("self") for r in reasons])
+    return out
+
+
 def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
     """Sphere index pairs (i, j) for the self-collision check.
 

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from conftest import SCENES
-from gpd_viz.collision import MAX_STEP, ExactChecker, SphereChecker, densify
+from gpd_viz.collision import MAX_STEP, ExactChecker, SphereChecker, compare_with_exact, densify
 from gpd_viz.robot import READY, Robot
 from gpd_viz.scene import Box, JointGoal, Scene, load_scene
 
@@ -82,16 +82,11 @@ def test_finger_opening_changes_the_verdict():
 def test_sphere_checker_agrees_with_pybullet_and_errs_on_the_safe_side(name):
     scene = load_scene(SCENES / f"{name}.json")
     robot = Robot(finger_opening=scene.robot.finger_opening)
-    spheres = SphereChecker(scene, robot)
     g = torch.Generator().manual_seed(0)
     q = robot.lower + (robot.upper - robot.lower) * torch.rand(600, 7, generator=g)
-    sphere_obstacle = (spheres.obstacle_distance(q) < 0).flatten(-2).any(-1).numpy()
-    sphere_self = (spheres.self_distance(q) < 0).any(-1).numpy()
-    exact_obstacle, exact_self = np.zeros(len(q), bool), np.zeros(len(q), bool)
-    with ExactChecker(scene, robot) as exact:
-        for k, row in enumerate(q.numpy()):
-            reason = exact.collision(row) or ""
-            exact_obstacle[k], exact_self[k] = "obstacle" in reason, reason.startswith("self")
+    c = compare_with_exact(scene, robot, q)
+    exact_obstacle, sphere_obstacle, exact_self, sphere_self = (
+        c["exact_obstacle"], c["sphere_obstacle"], c["exact_self"], c["sphere_self"])
     # Safe side: whatever pybullet finds in collision, the spheres find too.
     assert not (exact_obstacle & ~sphere_obstacle).any()
     assert not (exact_self & ~sphere_self & ~exact_obstacle).any()

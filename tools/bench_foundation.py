@@ -21,7 +21,7 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from gpd_viz.collision import ExactChecker, SphereChecker  # noqa: E402
+from gpd_viz.collision import ExactChecker, SphereChecker, compare_with_exact  # noqa: E402
 from gpd_viz.robot import READY, Robot  # noqa: E402
 from gpd_viz.scene import Box, Cylinder, JointGoal, Scene, Sphere, load_scene  # noqa: E402
 
@@ -90,15 +90,10 @@ def main() -> None:
 
     for name in ("dresser", "tabletop", "cubby"):
         scene = load_scene(ROOT / "scenes" / f"{name}.json")
-        spheres = SphereChecker(scene, robot)
         configs = robot.lower + (robot.upper - robot.lower) * torch.rand(3000, 7, generator=g)
-        sphere_hit = (spheres.obstacle_distance(configs) < 0).flatten(-2).any(-1).numpy()
-        sphere_self = (spheres.self_distance(configs) < 0).any(-1).numpy()
-        exact_hit, exact_self = np.zeros(len(configs), bool), np.zeros(len(configs), bool)
-        with ExactChecker(scene, robot) as exact:
-            for k, row in enumerate(configs.numpy()):
-                reason = exact.collision(row) or ""
-                exact_hit[k], exact_self[k] = "obstacle" in reason, reason.startswith("self")
+        c = compare_with_exact(scene, robot, configs)
+        exact_hit, sphere_hit, exact_self, sphere_self = (
+            c["exact_obstacle"], c["sphere_obstacle"], c["exact_self"], c["sphere_self"])
         free = ~exact_hit
         print(f"{name:9s} obstacles: agree {np.mean(exact_hit == sphere_hit):.1%}, pybullet hits {exact_hit.mean():.1%}, "
               f"missed by spheres {np.sum(exact_hit & ~sphere_hit)}, false alarms {np.mean(sphere_hit[free]):.1%} of free; "
