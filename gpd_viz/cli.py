@@ -7,7 +7,9 @@ problems), 2 bad input (unreadable file, bad option).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
 from collections import defaultdict
 
 
@@ -43,6 +45,50 @@ def _check(args: argparse.Namespace) -> int:
     return 0 if good == total else 1
 
 
+def _datagen(args: argparse.Namespace) -> int:
+    from .data.generate import GenConfig, run
+
+    try:
+        config = GenConfig(tuple(f.strip() for f in args.families.split(",") if f.strip()), args.scenes,
+                           args.problems_per_scene, args.shard_size, args.seed, args.time_limit,
+                           args.finger_opening)
+        t0 = time.perf_counter()
+        summary = run(config, args.out, args.workers, args.ray_address, progress=not args.quiet)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    seconds = time.perf_counter() - t0
+    accepted = summary.get("accepted", 0)
+    tried = sum(summary.get(k, 0) for k in ("accepted", "plan_failed", "fit_collides", "jerk"))
+    print(f"{args.out}: {summary.get('shards', 0)}/{config.shards} shards, {summary.get('scenes', 0)} scenes, "
+          f"{accepted} accepted of {tried} problems")
+    for key in ("plan_failed", "fit_collides", "jerk", "scene_without_tasks"):
+        print(f"  rejected {key}: {summary.get(key, 0)}")
+    print(f"  repaired then accepted: {summary.get('repaired', 0)}")
+    if "fit_error_max" in summary:
+        print(f"  fit error (rad): max {summary['fit_error_max']:.4f}, p99 {summary['fit_error_p99']:.4f}")
+    print(f"  this run: {seconds:.0f} s; generation time over all shards {summary.get('seconds', 0):.0f} worker-s, "
+          f"{accepted / max(summary.get('seconds', 1e-9), 1e-9):.2f} accepted per worker-s")
+    return 0
+
+
+def _testset(args: argparse.Namespace) -> int:
+    from .data.testset import make_test_set
+
+    families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+    from .data.scenegen import FAMILIES
+
+    unknown = [f for f in families if f not in FAMILIES]
+    if unknown or args.per_family <= 0:
+        print(f"error: unknown family {', '.join(unknown)}" if unknown else "error: --per-family must be positive",
+              file=sys.stderr)
+        return 2
+    solvable = make_test_set(args.out, args.per_family, families, args.time_limit, progress=not args.quiet)
+    for family, count in solvable.items():
+        print(f"{family}: {count}/{args.per_family} known solvable")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gpd-viz", description="Guided Polynomial Diffusion motion planning")
     commands = parser.add_subparsers(dest="command", required=True, metavar="command")
@@ -54,6 +100,32 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("paths", nargs="+", metavar="PATH", help="scene file, problem file or folder")
     check.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     check.set_defaults(run=_check)
+
+    gen = commands.add_parser(
+        "datagen", help="generate expert trajectories for training (sharded, resumable, parallel)",
+        description="MπNets-style scenes, OMPL expert paths fitted to 8 control points and judged by the exact "
+                    "checker, written as shards to --out. Re-running the same command resumes.")
+    gen.add_argument("--out", required=True, help="output folder")
+    gen.add_argument("--scenes", type=int, default=5000)
+    gen.add_argument("--problems-per-scene", type=int, default=12)
+    gen.add_argument("--shard-size", type=int, default=20, help="scenes per shard")
+    gen.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser")
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--time-limit", type=float, default=1.0, help="OMPL seconds per problem")
+    gen.add_argument("--finger-opening", type=float, default=0.04)
+    gen.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes")
+    gen.add_argument("--ray-address", default=None,
+                     help="run on a Ray cluster: an address, 'auto', or 'local' for a local one")
+    gen.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    gen.set_defaults(run=_datagen)
+
+    test = commands.add_parser("testset", help="write held-out test problems as scene files, per family")
+    test.add_argument("--out", default="scenes/heldout")
+    test.add_argument("--per-family", type=int, default=100)
+    test.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser")
+    test.add_argument("--time-limit", type=float, default=5.0, help="RRT-Connect seconds for the solvable flag")
+    test.add_argument("-q", "--quiet", action="store_true")
+    test.set_defaults(run=_testset)
     return parser
 
 

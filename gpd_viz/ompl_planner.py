@@ -1,8 +1,8 @@
 """Joint-space planning with OMPL (RRT-Connect and friends), validity from the exact checker.
 
 Used as the expert planner for training data, as the ``rrt-connect`` baseline, and
-as the local planner that stitches diffusion samples together. Motions are
-checked at ``MAX_STEP`` rad in the joint space's Euclidean metric, so no joint
+as the local planner that stitches diffusion samples together. By default motions
+are checked at ``MAX_STEP`` rad in the joint space's Euclidean metric, so no joint
 moves more than that between checked states: the same density as
 :meth:`ExactChecker.check_path`.
 """
@@ -43,8 +43,15 @@ class PlanResult:
 
 
 def plan(checker: ExactChecker, start, goal, time_limit: float = 2.0, planner: str = "rrt-connect",
-         simplify: bool = True, seed: int | None = None) -> PlanResult:
-    """Plan from ``start`` to ``goal`` (7 joints each) within ``time_limit`` seconds."""
+         simplify: bool = True, seed: int | None = None, resolution: float = MAX_STEP,
+         simplify_limit: float = 0.5) -> PlanResult:
+    """Plan from ``start`` to ``goal`` (7 joints each) within ``time_limit`` seconds.
+
+    Motions are checked every ``resolution`` rad (Euclidean in joint space); a coarser
+    resolution plans faster but the path must then be judged again densely, as the
+    expert data pipeline does with its fitted polynomials. Simplification gets at most
+    ``simplify_limit`` seconds.
+    """
     base, geometric, util = _ompl()
     t0 = time.perf_counter()
     start, goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
@@ -65,7 +72,7 @@ def plan(checker: ExactChecker, start, goal, time_limit: float = 2.0, planner: s
     setup = geometric.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: checker.collision([s[i] for i in range(7)]) is None)
     info = setup.getSpaceInformation()
-    info.setStateValidityCheckingResolution(MAX_STEP / space.getMaximumExtent())
+    info.setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
     states = []
     for q in (start, goal):
         s = space.allocState()
@@ -79,7 +86,7 @@ def plan(checker: ExactChecker, start, goal, time_limit: float = 2.0, planner: s
     if not setup.haveExactSolutionPath():
         return PlanResult(None, False, time.perf_counter() - t0, f"no path found in {time_limit:g} s ({status})")
     if simplify:
-        setup.simplifySolution(max(0.1, time_limit - (time.perf_counter() - t0)))
+        setup.simplifySolution(simplify_limit)
     solution = setup.getSolutionPath()
     path = np.array([[solution.getState(k)[i] for i in range(7)] for k in range(solution.getStateCount())])
     return PlanResult(path, True, time.perf_counter() - t0)

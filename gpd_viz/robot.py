@@ -260,26 +260,42 @@ class Robot:
                      num_seeds: int = 64, generator: torch.Generator | None = None, iterations: int = 150,
                      pos_tol: float = 1e-3, rot_tol: float = 1e-2) -> torch.Tensor:
         """All converged IK solutions (K, 7) within limits, from given + random seeds."""
+        position = torch.as_tensor(position, dtype=self.dtype, device=self.device)[None]
+        quaternion = torch.as_tensor(quaternion_xyzw, dtype=self.dtype, device=self.device)[None]
+        given = None if seeds is None else torch.as_tensor(seeds, dtype=self.dtype, device=self.device).reshape(1, -1, 7)
+        q, done = self.ik_batch(position, quaternion, link, given, num_seeds, generator, iterations, pos_tol, rot_tol)
+        return q[0][done[0]]
+
+    def ik_batch(self, positions: torch.Tensor, quaternions_xyzw: torch.Tensor, link: str = "panda_hand",
+                 seeds: torch.Tensor | None = None, num_seeds: int = 64, generator: torch.Generator | None = None,
+                 iterations: int = 150, pos_tol: float = 1e-3, rot_tol: float = 1e-2
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """IK for M targets at once: positions (M, 3), quaternions (M, 4), optional seeds (M, G, 7).
+
+        Each target gets its G seeds plus random ones within limits, num_seeds in all.
+        Damped least squares, dq = J^T (J J^T + lambda I)^-1 e, steps clamped to 0.5 rad
+        and the result to the joint limits. Returns q (M, K, 7) and converged (M, K).
+        """
         from .geometry import quaternion_xyzw_to_matrix
 
         opts = dict(dtype=self.dtype, device=self.device)
-        target_p = torch.as_tensor(position, **opts)
-        target_r = quaternion_xyzw_to_matrix(torch.as_tensor(quaternion_xyzw, **opts))
-        given = torch.zeros(0, 7, **opts) if seeds is None else torch.as_tensor(seeds, **opts).reshape(-1, 7)
-        random = self.lower + (self.upper - self.lower) * torch.rand(max(num_seeds - len(given), 0), 7,
-                                                                     generator=generator, **opts)
-        q = self.clamp(torch.cat([given, random]))
-        damping = 1e-2
+        m = positions.shape[0]
+        given = torch.zeros(m, 0, 7, **opts) if seeds is None else seeds.to(**opts)
+        count = max(num_seeds, given.shape[1])
+        random = torch.rand(m, count - given.shape[1], 7, generator=generator, **opts)
+        q = self.clamp(torch.cat([given, self.lower + (self.upper - self.lower) * random], dim=1)).reshape(-1, 7)
+        target_p = positions.to(**opts).repeat_interleave(count, dim=0)  # (M K, 3)
+        target_r = quaternion_xyzw_to_matrix(quaternions_xyzw.to(**opts)).repeat_interleave(count, dim=0)
+        damping = 1e-2 * torch.eye(6, **opts)
         for _ in range(iterations):
             pose, jac = self.jacobian(q, link)
-            error = _pose_error(pose, target_p, target_r)  # (K, 6)
-            jjt = jac @ jac.transpose(-1, -2) + damping * torch.eye(6, **opts)
-            step = (jac.transpose(-1, -2) @ torch.linalg.solve(jjt, error[..., None]))[..., 0]
+            error = _pose_error(pose, target_p, target_r)  # (M K, 6)
+            step = (jac.transpose(-1, -2) @ torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping,
+                                                                error[..., None]))[..., 0]
             q = self.clamp(q + step.clamp(-0.5, 0.5))
-        pose = self.link_pose(q, link)
-        error = _pose_error(pose, target_p, target_r)
+        error = _pose_error(self.link_pose(q, link), target_p, target_r)
         done = (error[:, :3].norm(dim=-1) < pos_tol) & (error[:, 3:].norm(dim=-1) < rot_tol)
-        return q[done]
+        return q.reshape(m, count, 7), done.reshape(m, count)
 
 
 def _pose_error(pose: torch.Tensor, target_p: torch.Tensor, target_r: torch.Tensor) -> torch.Tensor:

@@ -94,6 +94,7 @@ class Scene:
     goal: Goal
     robot: RobotSetup = field(default_factory=RobotSetup)
     source: str = "<memory>"  # where the scene was read from, for messages
+    meta: dict = field(default_factory=dict, compare=False)  # free-form notes, e.g. family, seed, solvable
 
 
 # ----------------------------------------------------------------------------- parsing
@@ -232,7 +233,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
     fmt = data.get("format", FORMAT)
     if fmt != FORMAT:
         raise r.fail("format", f"unsupported format {fmt!r}; this version reads {FORMAT!r}")
-    unknown = set(data) - {"format", "name", "robot", "obstacles", "start", "goal"}
+    unknown = set(data) - {"format", "name", "robot", "obstacles", "start", "goal", "meta"}
     if unknown:
         raise r.fail("", f"unknown top-level field(s): {', '.join(sorted(unknown))}")
     default_name = name or Path(source).stem
@@ -262,6 +263,9 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
     if duplicates:
         raise r.fail("obstacles", f"obstacle names must be unique; repeated: {', '.join(duplicates)}")
 
+    meta = r.get(data, "meta", "", required=False, default={})
+    if not isinstance(meta, dict):
+        raise r.fail("meta", f"must be an object, got {_kind(meta)}")
     return Scene(
         name=scene_name,
         obstacles=obstacles,
@@ -269,6 +273,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
         goal=_goal(r, r.get(data, "goal", ""), "goal"),
         robot=RobotSetup(urdf, opening),
         source=source,
+        meta=meta,
     )
 
 
@@ -324,9 +329,12 @@ def scene_to_dict(scene: Scene) -> dict:
     robot: dict = {"finger_opening": scene.robot.finger_opening}
     if scene.robot.urdf is not None:
         robot["urdf"] = scene.robot.urdf
-    return {"format": FORMAT, "name": scene.name, "robot": robot,
-            "obstacles": [_obstacle_dict(o) for o in scene.obstacles],
-            "start": list(scene.start), "goal": goal}
+    out = {"format": FORMAT, "name": scene.name, "robot": robot,
+           "obstacles": [_obstacle_dict(o) for o in scene.obstacles],
+           "start": list(scene.start), "goal": goal}
+    if scene.meta:
+        out["meta"] = scene.meta
+    return out
 
 
 def save_scene(scene: Scene, path: str | Path) -> None:

@@ -24,7 +24,8 @@ from ..collision import ExactChecker, SphereChecker
 from ..ompl_planner import plan
 
 REJECTIONS = ("plan_failed", "fit_collides", "jerk")
-MAX_JERK = 2000.0  # rad / s^3 over a unit-duration trajectory: rejects wild fits
+MAX_JERK = 3000.0  # rad / s^3 over a unit-duration trajectory: rejects wild fits
+PLAN_RESOLUTION = 0.05  # rad between the planner's motion checks
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,9 @@ def max_jerk(alpha: np.ndarray) -> float:
 def expert_trajectory(checker: ExactChecker, spheres: SphereChecker, start, goal, time_limit: float = 2.0,
                       seed: int | None = None, degree: int = bernstein.DEGREE) -> Expert:
     """Plan from start to goal and turn the path into an accepted polynomial, or say why not."""
-    result = plan(checker, start, goal, time_limit=time_limit, seed=seed)
+    # The raw path only guides the fit, and the fit is judged densely: plan at a coarse step.
+    result = plan(checker, start, goal, time_limit=time_limit, seed=seed, resolution=PLAN_RESOLUTION,
+                  simplify_limit=0.2)
     if not result.solved:
         return Expert(None, None, "plan_failed")
     path = resample(result.path)

@@ -17,7 +17,7 @@ import torch
 
 from ..collision import ExactChecker
 from ..geometry import matrix_to_quaternion_xyzw
-from ..robot import READY, IKError, Robot
+from ..robot import READY, Robot
 from ..scene import Box, Cylinder, JointGoal, Obstacle, RobotSetup, Scene
 
 FAMILIES = ("tabletop", "cubby", "merged_cubby", "dresser")
@@ -175,11 +175,11 @@ def dresser(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
             continue
         out = rng.uniform(0.5, 0.95) * (depth - t)  # how far the drawer is pulled out
         x0, d = -out, depth - t  # drawer box spans x in [x0, x0 + d]
-        wall, wall_h = 0.015, min(h, 0.15)  # a drawer is a shallow open box under its front panel
+        wall, wall_h = 0.015, min(h, 0.15)  # a pulled-out drawer is a shallow open box
         wz = z0 + gap + wall_h / 2
         parts += [
             (f"drawer{k}_bottom", (x0 + d / 2, cy, z0 + gap + wall / 2), (d, w, wall)),
-            (f"drawer{k}_front", (x0 + wall / 2, cy, cz), (wall, w, h)),
+            (f"drawer{k}_front", (x0 + wall / 2, cy, wz), (wall, w, wall_h)),
             (f"drawer{k}_back", (x0 + d - wall / 2, cy, wz), (wall, w, wall_h)),
             (f"drawer{k}_left", (x0 + d / 2, y1 - gap - wall / 2, wz), (d, wall, wall_h)),
             (f"drawer{k}_right", (x0 + d / 2, y0 + gap + wall / 2, wz), (d, wall, wall_h)),
@@ -223,23 +223,28 @@ def neutral(rng: np.random.Generator) -> tuple[float, ...]:
 
 
 def task_configs(targets: list[Target], checker: ExactChecker, rng: np.random.Generator,
-                 count: int) -> list[tuple[float, ...]]:
-    """Collision-free IK solutions for up to ``count`` of the targets."""
+                 count: int, seeds_per_target: int = 12) -> list[tuple[float, ...]]:
+    """Collision-free IK solutions (nearest the ready pose) for up to ``count`` targets.
+
+    All targets are solved in one IK batch; solutions are then judged by the exact checker.
+    """
+    if not targets:
+        return []
     robot = checker.robot
-    out = []
+    order = rng.permutation(len(targets))
+    positions = torch.tensor(np.array([targets[k].position for k in order]), dtype=robot.dtype)
+    quats = torch.tensor([_quat(targets[k].rotation) for k in order], dtype=robot.dtype)
+    ready = torch.tensor(READY, dtype=robot.dtype)
+    seeds = ready.expand(len(order), 1, 7)
     generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
-
-    def valid(q: torch.Tensor) -> torch.Tensor:
-        return torch.tensor([checker.config_problem(row) is None for row in q.double().numpy()])
-
-    for k in rng.permutation(len(targets)):
-        target = targets[k]
-        try:
-            q = robot.ik(target.position, _quat(target.rotation), seeds=torch.tensor([READY]), num_seeds=32,
-                         near=torch.tensor(READY), valid=valid, generator=generator)
-        except IKError:
-            continue
-        out.append(tuple(float(v) for v in q))
+    q, done = robot.ik_batch(positions, quats, seeds=seeds, num_seeds=seeds_per_target, generator=generator)
+    out = []
+    for solutions, converged in zip(q, done):
+        candidates = solutions[converged]
+        for k in (candidates - ready).abs().sum(-1).argsort().tolist():
+            if checker.config_problem(candidates[k].double().numpy()) is None:
+                out.append(tuple(float(v) for v in candidates[k]))
+                break
         if len(out) == count:
             break
     return out

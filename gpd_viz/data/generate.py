@@ -1,0 +1,243 @@
+"""Sharded, resumable, parallel generation of expert trajectories.
+
+A job is a :class:`GenConfig`; scene ``i`` of the job is made from seed
+``(config.seed, i)`` alone, so any shard can be (re)made by any worker, in any
+order, on one machine or on a Ray cluster, with the same result. Shard ``k``
+holds scenes ``[k * shard_size, (k + 1) * shard_size)`` and is written
+atomically (temporary file, then rename): a restarted job skips finished
+shards and loses nothing but the shards in flight.
+
+Shard ``shard_00012.npz``: ``alpha`` float32 (N, 7, 8) control points,
+``waypoints`` float32 (N, 50, 7), ``scene_id`` int64 (N,), ``kind`` (N,)
+str (task_task / neutral_task / task_neutral), ``scenes`` (JSON: the shard's
+scenes, obstacles and robot set-up, by id), ``stats`` (JSON: counts of every
+outcome and the fit errors). ``dataset.json`` holds the job's config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "gpd_viz.dataset/1"
+
+
+@dataclass(frozen=True)
+class GenConfig:
+    families: tuple[str, ...] = ("tabletop", "cubby", "merged_cubby", "dresser")
+    scenes: int = 5000
+    problems_per_scene: int = 12
+    shard_size: int = 20  # scenes per shard
+    seed: int = 0
+    time_limit: float = 1.0  # s of OMPL per problem
+    finger_opening: float = 0.04
+
+    def __post_init__(self) -> None:
+        from .scenegen import FAMILIES
+
+        unknown = [f for f in self.families if f not in FAMILIES]
+        if unknown or not self.families:
+            raise ValueError(f"--families: unknown family {', '.join(unknown) or '(none given)'}; "
+                             f"expected some of {', '.join(FAMILIES)}")
+        for name in ("scenes", "problems_per_scene", "shard_size"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"--{name.replace('_', '-')}: must be positive, got {getattr(self, name)}")
+        if not self.time_limit > 0:
+            raise ValueError(f"--time-limit: must be positive, got {self.time_limit}")
+
+    @property
+    def shards(self) -> int:
+        return -(-self.scenes // self.shard_size)
+
+
+def shard_path(out: Path, index: int) -> Path:
+    return out / f"shard_{index:05d}.npz"
+
+
+def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_errors: list):
+    """Yield (scene, kind, Expert) for the problems of one scene."""
+    from ..collision import ExactChecker, SphereChecker
+    from ..robot import Robot
+    from ..scene import JointGoal, RobotSetup, Scene
+    from .expert import expert_trajectory
+    from .scenegen import family_scene, neutral, task_configs
+
+    rng = np.random.default_rng([config.seed, scene_index])
+    family = config.families[scene_index % len(config.families)]
+    obstacles, targets = family_scene(family, rng)
+    robot = Robot(finger_opening=config.finger_opening)
+    scene = Scene(f"{family}_{scene_index}", tuple(obstacles), (0.0,) * 7, JointGoal((0.0,) * 7),
+                  RobotSetup(None, config.finger_opening))
+    with ExactChecker(scene, robot) as checker:
+        spheres = SphereChecker(scene, robot)
+        tasks = task_configs(targets, checker, rng, count=config.problems_per_scene + 1)
+        homes = [q for q in (neutral(rng) for _ in range(config.problems_per_scene)) if checker.config_problem(q) is None]
+        if len(tasks) < 2:
+            stats["scene_without_tasks"] += 1
+            return
+        for k in range(config.problems_per_scene):
+            kind = ("task_task", "neutral_task", "task_neutral")[k % 3] if homes else "task_task"
+            i, j = rng.choice(len(tasks), size=2, replace=False)
+            home = homes[k % len(homes)] if homes else None
+            start, goal = {"task_task": (tasks[i], tasks[j]), "neutral_task": (home, tasks[i]),
+                           "task_neutral": (tasks[i], home)}[kind]
+            expert = expert_trajectory(checker, spheres, start, goal, time_limit=config.time_limit,
+                                       seed=int(rng.integers(2**31 - 1)))
+            if not np.isnan(expert.fit_error):
+                fit_errors.append(expert.fit_error)
+            stats[expert.rejection or "accepted"] += 1
+            stats["repaired"] += int(expert.repaired and expert.rejection is None)
+            yield scene, kind, expert
+
+
+def make_shard(config: GenConfig, index: int, out: Path) -> dict:
+    """Generate shard ``index`` and write it atomically. Returns its stats."""
+    import torch
+
+    from ..scene import scene_to_dict
+
+    torch.set_num_threads(1)  # one process per core: threads would only fight
+    stats: Counter = Counter()
+    fit_errors: list[float] = []
+    alphas, waypoints, scene_ids, kinds, scenes = [], [], [], [], {}
+    t0 = time.perf_counter()
+    first = index * config.shard_size
+    for scene_index in range(first, min(first + config.shard_size, config.scenes)):
+        stats["scenes"] += 1
+        for scene, kind, expert in _scene_problems(config, scene_index, stats, fit_errors):
+            if expert.rejection is None:
+                alphas.append(expert.alpha)
+                waypoints.append(expert.waypoints)
+                scene_ids.append(scene_index)
+                kinds.append(kind)
+                scenes[scene_index] = {k: v for k, v in scene_to_dict(scene).items() if k not in ("start", "goal")}
+    stats_out = dict(stats, seconds=time.perf_counter() - t0)
+    path = shard_path(out, index)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp,
+             alpha=np.array(alphas, dtype=np.float32).reshape(-1, 7, 8),
+             waypoints=np.array(waypoints, dtype=np.float32).reshape(-1, 50, 7),
+             scene_id=np.array(scene_ids, dtype=np.int64),
+             kind=np.array(kinds, dtype=str),
+             scenes=np.array(json.dumps(scenes)),
+             stats=np.array(json.dumps(stats_out)),
+             fit_errors=np.array(fit_errors, dtype=np.float32))
+    os.replace(tmp, path)
+    return stats_out
+
+
+def prepare(config: GenConfig, out: Path) -> list[int]:
+    """Create or re-open the output folder; return the shards still to make."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    meta = out / "dataset.json"
+    wanted = {"format": FORMAT, "config": dataclasses.asdict(config)}
+    wanted["config"]["families"] = list(config.families)
+    if meta.exists():
+        try:
+            existing = json.loads(meta.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ValueError(f"{meta}: unreadable ({e}); remove it or choose another --out") from None
+        old = existing.get("config", {})
+        # `scenes` may grow between runs: finished shards stay valid
+        diff = sorted(k for k in wanted["config"] if k != "scenes" and old.get(k) != wanted["config"][k])
+        if existing.get("format") != FORMAT or diff:
+            raise ValueError(f"{out} holds a data set made with other options ({', '.join(diff) or 'format'} "
+                             "differ); resume with the same options or choose another --out")
+    meta.write_text(json.dumps(wanted, indent=2) + "\n")
+    for stale in out.glob("*.tmp.npz"):  # a shard that was being written when a job died
+        stale.unlink()
+    return [k for k in range(config.shards) if not _readable(shard_path(out, k))]
+
+
+def _readable(path: Path) -> bool:
+    """A finished shard: present and loadable (a truncated or corrupt one is made again)."""
+    if not path.exists():
+        return False
+    try:
+        with np.load(path) as shard:
+            json.loads(str(shard["stats"]))
+            return shard["alpha"].shape[1:] == (7, 8)
+    except Exception:  # any damage: np.load raises several kinds
+        print(f"warning: {path} is damaged; it will be made again")
+        return False
+
+
+def _run_local(config: GenConfig, out: Path, pending: list[int], workers: int):
+    if workers == 1:
+        for k in pending:
+            yield make_shard(config, k, out)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(make_shard, config, k, out) for k in pending]
+        for f in as_completed(futures):
+            yield f.result()
+
+
+def _run_ray(config: GenConfig, out: Path, pending: list[int], address: str):
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--ray-address: Ray is not installed; pip install 'gpd_viz[ray]'") from None
+    ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
+             log_to_driver=False, include_dashboard=False)
+    remote = ray.remote(num_cpus=1)(make_shard)
+    refs = [remote.remote(config, k, out) for k in pending]
+    while refs:
+        done, refs = ray.wait(refs, num_returns=1)
+        yield ray.get(done[0])
+
+
+def run(config: GenConfig, out: str | Path, workers: int = 1, ray_address: str | None = None,
+        progress: bool = True) -> dict:
+    """Make every missing shard; returns the totals over the whole data set."""
+    from tqdm import tqdm
+
+    if workers <= 0:
+        raise ValueError(f"--workers: must be positive, got {workers}")
+    out = Path(out)
+    pending = prepare(config, out)
+    results = _run_ray(config, out, pending, ray_address) if ray_address else _run_local(config, out, pending, workers)
+    bar = tqdm(total=config.shards, initial=config.shards - len(pending), unit="shard", disable=not progress,
+               desc="datagen", dynamic_ncols=True)
+    accepted, t0 = 0, time.perf_counter()
+    with bar:
+        for stats in results:
+            accepted += stats.get("accepted", 0)
+            bar.set_postfix(accepted=accepted, per_s=f"{accepted / (time.perf_counter() - t0):.2f}")
+            bar.update(1)
+    return summarise(out)
+
+
+def summarise(out: str | Path) -> dict:
+    """Totals over the finished shards of a data set folder."""
+    total: Counter = Counter()
+    fit_errors = []
+    for path in sorted(Path(out).glob("shard_*.npz")):
+        if path.name.endswith(".tmp.npz"):
+            continue
+        with np.load(path) as shard:
+            total.update(json.loads(str(shard["stats"])))
+            fit_errors.append(shard["fit_errors"])
+            total["shards"] += 1
+    errors = np.concatenate(fit_errors) if fit_errors else np.zeros(0)
+    summary = dict(total)
+    if len(errors):
+        summary["fit_error_max"] = float(errors.max())
+        summary["fit_error_p99"] = float(np.percentile(errors, 99))
+    return summary

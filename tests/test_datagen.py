@@ -1,0 +1,74 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from gpd_viz.data.generate import GenConfig, prepare, run, shard_path, summarise
+from gpd_viz.scene import scene_from_dict
+
+SMALL = GenConfig(families=("tabletop", "cubby"), scenes=2, problems_per_scene=2, shard_size=1, seed=3, time_limit=0.5)
+
+
+def test_generate_resume_and_verify(tmp_path):
+    out = tmp_path / "data"
+    summary = run(SMALL, out, workers=2, progress=False)
+    assert summary["shards"] == 2 and summary["scenes"] == 2
+    tried = sum(summary.get(k, 0) for k in ("accepted", "plan_failed", "fit_collides", "jerk"))
+    assert tried + 2 * summary.get("scene_without_tasks", 0) == 4
+    with np.load(shard_path(out, 0)) as shard:
+        n = len(shard["alpha"])
+        assert shard["alpha"].shape == (n, 7, 8) and shard["waypoints"].shape == (n, 50, 7)
+        scenes = json.loads(str(shard["scenes"]))
+        alpha, scene_id = shard["alpha"].copy(), shard["scene_id"].copy()
+    # each accepted polynomial is valid in its own scene under the exact checker
+    from gpd_viz.collision import ExactChecker
+    from gpd_viz import bernstein
+    import torch
+    for a, sid in zip(alpha, scene_id):
+        data = dict(scenes[str(sid)], start=a[:, 0].tolist(), goal={"joints": a[:, -1].tolist()})
+        with ExactChecker(scene_from_dict(data)) as checker:
+            assert checker.check_path(bernstein.decode(torch.tensor(a, dtype=torch.float64)).T.numpy()).valid
+    # resume: nothing to do; a damaged shard is made again, the other one is kept as it is
+    assert prepare(SMALL, out) == []
+    kept = shard_path(out, 0).stat().st_mtime_ns
+    shard_path(out, 1).write_bytes(shard_path(out, 1).read_bytes()[:100])
+    assert prepare(SMALL, out) == [1]
+    again = run(SMALL, out, workers=1, progress=False)
+    assert again == summary | {"seconds": again["seconds"]} and shard_path(out, 0).stat().st_mtime_ns == kept
+    # generation is deterministic: the remade shard equals the original
+    assert summarise(out)["accepted"] == summary["accepted"]
+
+
+def test_other_options_refuse_to_mix(tmp_path):
+    prepare(SMALL, tmp_path)
+    with pytest.raises(ValueError, match="other options \\(seed differ"):
+        prepare(GenConfig(**{**SMALL.__dict__, "seed": 4}), tmp_path)
+    prepare(GenConfig(**{**SMALL.__dict__, "scenes": 4}), tmp_path)  # growing the job is fine
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--scenes", "-1"], "--scenes: must be positive"),
+    (["--families", "tabletop,kitchen"], "unknown family kitchen"),
+    (["--workers", "0"], "--workers: must be positive"),
+    (["--out", "/proc/nope"], "cannot write there"),
+])
+def test_bad_options(tmp_path, args, words):
+    base = ["--out", str(tmp_path / "d"), "--scenes", "1", "-q"]
+    result = subprocess.run([sys.executable, "-m", "gpd_viz", "datagen", *base, *args], capture_output=True,
+                            text=True, cwd=ROOT, timeout=120)
+    assert result.returncode == 2 and words in result.stderr and "Traceback" not in result.stderr, result.stderr
+
+
+@pytest.mark.slow
+def test_ray_local_cluster(tmp_path):
+    pytest.importorskip("ray")
+    config = GenConfig(families=("tabletop",), scenes=2, problems_per_scene=1, shard_size=1, seed=5, time_limit=0.5)
+    summary = run(config, tmp_path, ray_address="local", progress=False)
+    import ray
+    ray.shutdown()
+    assert summary["shards"] == 2
+    local = run(config, tmp_path / "local", workers=1, progress=False)
+    assert local["accepted"] == summary["accepted"]  # same shards whoever makes them
