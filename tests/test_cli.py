@@ -15,7 +15,7 @@ def run(*args):
 
 
 def test_check_bundled_scenes():
-    code, out, err = run("check", str(SCENES))
+    code, out, err = run("check", *(str(SCENES / f"{n}.json") for n in ("dresser", "tabletop", "cubby")))
     assert code == 0, out + err
     assert out.strip().splitlines()[-1] == "valid: 3/3"
     assert "Traceback" not in err and "pybullet build time" not in out
