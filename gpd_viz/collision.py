@@ -202,7 +202,7 @@ class SphereChecker:
         self.robot = robot
         self.shapes, self.obstacle_names = scene_shapes(scene, robot.dtype, robot.device)
         self.margin = margin
-        self._self_pairs = self_collision_pairs(robot)
+        self.self_pairs = self_collision_pairs(robot)
 
     def obstacle_distance(self, q: torch.Tensor) -> torch.Tensor:
         """(..., 7) -> (..., S, O) signed distance of every robot sphere to every obstacle."""
@@ -212,7 +212,7 @@ class SphereChecker:
     def self_distance(self, q: torch.Tensor) -> torch.Tensor:
         """(..., 7) -> (..., P) signed distance between the sphere pairs of links that can meet."""
         centers = self.robot.spheres(q)
-        i, j = self._self_pairs
+        i, j = self.self_pairs
         gap = (centers[..., i, :] - centers[..., j, :]).norm(dim=-1)
         return gap - self.robot.sphere_radii[i] - self.robot.sphere_radii[j] - 2 * self.margin
 

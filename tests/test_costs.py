@@ -1,0 +1,63 @@
+import numpy as np
+import pytest
+import torch
+
+from conftest import SCENES
+from gpd_viz import bernstein
+from gpd_viz.collision import SphereChecker
+from gpd_viz.costs import PRESETS, Guide, guide_costs
+from gpd_viz.robot import READY, Robot
+from gpd_viz.scene import Box, JointGoal, Scene, load_scene
+
+
+def test_swept_volume_sees_tunnelling_that_waypoints_miss():
+    """Two waypoints either side of a thin wall: both clear, but the motion between them crosses it."""
+    robot = Robot()
+    a, b = np.array(READY), np.array(READY)
+    a[0], b[0] = -0.9, 0.9
+    hand_mid = robot.link_pose(torch.tensor(READY))[:3, 3].tolist()
+    wall = Box("wall", tuple(hand_mid), (0, 0, 0, 1), (0.3, 0.005, 0.02))
+    checker = SphereChecker(Scene("w", (wall,), READY, JointGoal(READY)), robot)
+    q = torch.tensor(np.stack([a, b]), dtype=torch.float32)[None, None].expand(2, 1, 2, 7)
+    guides = (Guide("v", "intersection", 0.0), Guide("s", "swept", 0.0))
+    assert not checker.in_collision(q[0, 0]).any()
+    cost = guide_costs(checker, guides, q)["collision"]
+    assert cost[0, 0] == 0 and cost[1, 0] > 0
+
+
+def test_costs_gradients_match_finite_differences():
+    scene = load_scene(SCENES / "dresser.json")
+    robot = Robot(dtype=torch.float64)
+    checker = SphereChecker(scene, robot)
+    guides = PRESETS["7g"]
+    g = torch.Generator().manual_seed(0)
+    start, goal = torch.tensor(scene.start, dtype=torch.float64), torch.tensor(scene.goal.joints, dtype=torch.float64)
+    line = torch.stack([start + (goal - start) * t for t in torch.linspace(0, 1, 8, dtype=torch.float64)], -1)
+    alpha = (line + 0.3 * torch.randn(7, 2, 7, 8, generator=g, dtype=torch.float64)).requires_grad_(True)
+    basis = bernstein.basis(dtype=torch.float64)
+
+    def total(a):
+        return guide_costs(checker, guides, (a @ basis).transpose(-1, -2))["total"].sum()
+
+    assert total(alpha) > 0
+    (grad,) = torch.autograd.grad(total(alpha), alpha)
+    direction = torch.randn(alpha.shape, generator=g, dtype=torch.float64)
+    eps = 1e-6
+    numeric = (total(alpha + eps * direction) - total(alpha - eps * direction)) / (2 * eps)
+    assert torch.allclose((grad * direction).sum(), numeric, rtol=1e-4, atol=1e-8)
+
+
+def test_limits_and_self_terms_and_bad_shapes():
+    robot = Robot()
+    checker = SphereChecker(Scene("e", (), READY, JointGoal(READY)), robot)
+    q = torch.tensor(READY).expand(1, 2, 3, 7).clone()
+    q[0, 1, :, 3] = 0.3  # joint 4 beyond its upper limit 0
+    terms = guide_costs(checker, PRESETS["1g"], q)
+    assert terms["limits"][0, 0] == 0 and terms["limits"][0, 1] > 0
+    assert terms["collision"].abs().sum() == 0
+    folded = torch.tensor([0.0, 1.0, 0.0, -3.0, 0.0, 0.0, 0.0]).expand(1, 1, 2, 7)
+    assert guide_costs(checker, PRESETS["1g"], folded)["self"][0, 0] > 0
+    with pytest.raises(ValueError, match="expected q of shape \\(7, N, H, 7\\)"):
+        guide_costs(checker, PRESETS["7g"], q)
+    with pytest.raises(ValueError, match="kind must be"):
+        Guide("x", "magic", 0.01)
