@@ -1,0 +1,150 @@
+"""Stitching diverse samples into one valid path (GPDS).
+
+Candidates are trajectories ``(M, H, 7)`` sharing start and goal (the batch from
+the last diffusion steps). The lowest-cost one is rolled out segment by segment,
+each checked densely by the exact checker. Where a segment collides, the stitch
+target is the closest waypoint further along (toward the goal) on another
+candidate whose own window of the next ``window`` segments is free; RRT-Connect
+connects to it within a time bound, and the roll-out goes on along that
+candidate. The result is a list of labelled segments.
+
+:func:`stitch_steps` is a generator of records (window checks, stitch attempts,
+segments) for the app and the recorder; :func:`stitch` consumes it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .collision import ExactChecker
+from .ompl_planner import plan
+
+
+@dataclass(frozen=True)
+class Segment:
+    kind: str  # "candidate" or "stitch"
+    path: np.ndarray  # (K, 7) waypoints, first = the previous segment's last
+    candidate: int | None = None  # for "candidate": which one, and its waypoints a..b
+    first: int | None = None
+    last: int | None = None
+
+
+@dataclass(frozen=True)
+class WindowCheck:
+    candidate: int
+    waypoint: int  # the segment from this waypoint to the next
+    valid: bool
+    reason: str | None
+
+
+@dataclass(frozen=True)
+class StitchAttempt:
+    from_config: np.ndarray  # (7,)
+    target: tuple[int, int]  # (candidate, waypoint)
+    success: bool
+    time_s: float
+    failure: str | None = None
+
+
+@dataclass
+class StitchResult:
+    success: bool
+    segments: list[Segment] = field(default_factory=list)
+    checks: list[WindowCheck] = field(default_factory=list)
+    attempts: list[StitchAttempt] = field(default_factory=list)
+    failure: str | None = None
+    time_s: float = 0.0
+
+    @property
+    def path(self) -> np.ndarray:
+        """The whole path (K, 7): segments joined, shared endpoints once."""
+        parts = [s.path if k == 0 else s.path[1:] for k, s in enumerate(self.segments)]
+        return np.concatenate(parts) if parts else np.zeros((0, 7))
+
+
+def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, window: int = 3,
+                 local_time: float = 0.3, max_attempts: int = 4, seed: int = 0, time_limit: float = 5.0):
+    """Yield WindowCheck, StitchAttempt and Segment records; return a StitchResult (StopIteration.value)."""
+    t0 = time.perf_counter()
+    candidates = np.asarray(candidates, dtype=np.float64)
+    m, h, _ = candidates.shape
+    result = StitchResult(False)
+    verdicts: dict[tuple[int, int], WindowCheck] = {}
+
+    def segment_check(c: int, k: int) -> WindowCheck:
+        if (c, k) not in verdicts:
+            v = checker.check_path(candidates[c, k:k + 2])
+            verdicts[(c, k)] = WindowCheck(c, k, v.valid, v.reason)
+        return verdicts[(c, k)]
+
+    def window_free(c: int, k: int) -> bool:
+        return all(segment_check(c, j).valid for j in range(k, min(k + window, h - 1)))
+
+    current, k, first = int(np.argmin(costs)), 0, 0
+    position = candidates[current, 0]
+    while k < h - 1:
+        if time.perf_counter() - t0 > time_limit:
+            result.failure = f"stitching took over {time_limit:g} s"
+            break
+        check = segment_check(current, k)
+        result.checks.append(check)
+        yield check
+        if check.valid:
+            k += 1
+            continue
+        if k > first:  # keep the free stretch rolled out so far
+            seg = Segment("candidate", candidates[current, first:k + 1], current, first, k)
+            result.segments.append(seg)
+            yield seg
+        position = candidates[current, k]
+        # stitch targets: waypoints beyond k on other candidates, nearest first
+        others = np.array([c for c in range(m) if c != current])
+        later = np.arange(k + 1, h)
+        if len(others) == 0 or len(later) == 0:
+            result.failure = f"candidate {current} collides at waypoint {k} and there is nothing to stitch to"
+            break
+        grid = candidates[others][:, later]  # (M-1, L, 7)
+        order = np.argsort(np.linalg.norm(grid - position, axis=-1), axis=None)
+        stitched = False
+        tried = 0
+        for flat in order:
+            c, w = int(others[flat // len(later)]), int(later[flat % len(later)])
+            if checker.config_problem(candidates[c, w]) is not None or not window_free(c, w):
+                continue
+            tried += 1
+            local = plan(checker, position, candidates[c, w], time_limit=local_time, seed=seed + len(result.attempts))
+            attempt = StitchAttempt(position, (c, w), local.solved, local.time_s, local.failure)
+            result.attempts.append(attempt)
+            yield attempt
+            if local.solved:
+                seg = Segment("stitch", local.path)
+                result.segments.append(seg)
+                yield seg
+                current, k, first, stitched = c, w, w, True
+                break
+            if tried >= max_attempts:
+                break
+        if not stitched:
+            result.failure = f"no stitch from candidate {current} at waypoint {k} ({tried} attempts)"
+            break
+    else:
+        if first < h - 1 or not result.segments:
+            seg = Segment("candidate", candidates[current, first:], current, first, h - 1)
+            result.segments.append(seg)
+            yield seg
+        result.success = True
+    result.time_s = time.perf_counter() - t0
+    return result
+
+
+def stitch(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, **options) -> StitchResult:
+    """Run :func:`stitch_steps` to the end and return its result."""
+    steps = stitch_steps(checker, candidates, costs, **options)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value

@@ -1,0 +1,47 @@
+import numpy as np
+
+from gpd_viz.collision import ExactChecker
+from gpd_viz.data.expert import resample
+from gpd_viz.ompl_planner import plan
+from gpd_viz.robot import READY
+from gpd_viz.stitching import Segment, StitchAttempt, WindowCheck, stitch, stitch_steps
+from test_ompl_planner import GOAL, wall_scene
+
+
+def test_stitching_repairs_the_cheapest_colliding_candidate():
+    with ExactChecker(wall_scene()) as checker:
+        straight = np.linspace(READY, GOAL, 50)  # cheapest, but through the wall
+        detour = resample(plan(checker, READY, GOAL, time_limit=5.0, seed=3).path, 50)
+        candidates = np.stack([straight, detour])
+        result = stitch(checker, candidates, costs=np.array([0.0, 1.0]))
+        assert result.success, result.failure
+        kinds = [s.kind for s in result.segments]
+        assert "stitch" in kinds and result.segments[0].candidate == 0
+        assert any(s.kind == "candidate" and s.candidate == 1 for s in result.segments) or kinds[-1] == "stitch"
+        path = result.path
+        assert np.allclose(path[0], READY) and np.allclose(path[-1], GOAL)
+        assert checker.check_path(path).valid
+        assert any(not c.valid for c in result.checks) and result.attempts[-1].success
+
+
+def test_stitch_steps_stream_records_and_report_failure():
+    with ExactChecker(wall_scene()) as checker:
+        straight = np.linspace(READY, GOAL, 50)
+        steps = stitch_steps(checker, straight[None], np.zeros(1))
+        records = []
+        try:
+            while True:
+                records.append(next(steps))
+        except StopIteration as done:
+            result = done.value
+        assert not result.success and "nothing to stitch to" in result.failure
+        assert all(isinstance(r, (WindowCheck, StitchAttempt, Segment)) for r in records)
+        assert isinstance(records[-1], Segment) or not records[-1].valid
+
+
+def test_free_candidate_is_one_segment():
+    with ExactChecker(wall_scene()) as checker:
+        detour = resample(plan(checker, READY, GOAL, time_limit=5.0, seed=3).path, 50)
+        result = stitch(checker, detour[None], np.zeros(1))
+        assert result.success and [s.kind for s in result.segments] == ["candidate"]
+        assert result.segments[0].first == 0 and result.segments[0].last == 49
