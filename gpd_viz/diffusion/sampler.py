@@ -1,0 +1,101 @@
+"""Guided sampling (GPD): the prior's reverse steps shifted by each guide's cost gradient.
+
+G guides x N samples run as one batch ``x (G, N, 7, L)`` in normalised space.
+At every step, for each guide g and its own samples:
+
+    q        = decode(denormalise(x_t))               (G, N, H, 7); polynomial: alpha @ B
+    grad     = d J_g(q) / d x_t                        through decode: grad_q J @ B^T (the B^T
+                                                       preconditioning moves the whole "string")
+    update   = -lambda_g(t) * grad / |grad|            per sample, so every guide's step has
+                                                       the same size whatever its cost's scale
+    x_{t-1}  = mean_theta(x_t, t) + update + sigma_t z,   ends fixed to start and goal.
+
+:func:`guided_steps` yields one :class:`Step` per diffusion step (T + 1 records:
+the state x_t at t = T .. 1 with the cost and gradient that moved it, then the
+final sample at t = 0). Sinks (benchmark, app, recorder) consume the stream; the
+sampler imports none of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import torch
+
+from .. import bernstein
+from ..collision import SphereChecker
+from ..costs import Guide, guide_costs
+from .dataset import Normalisation
+from .denoiser import TemporalUNet
+from .prior import denoise_step, fix_endpoints
+from .schedule import Schedule
+
+
+class SamplerError(RuntimeError):
+    """Non-finite values appeared during sampling."""
+
+
+@dataclass(frozen=True)
+class Step:
+    t: int  # T .. 0; the record at t holds the state x_t
+    x: torch.Tensor  # (G, N, 7, L) radians: control points (polynomial) or waypoints (waypoint)
+    q: torch.Tensor  # (G, N, H, 7) decoded waypoints
+    cost: torch.Tensor  # (G, N) each guide's total cost on its samples
+    terms: dict[str, torch.Tensor]  # (G, N) cost terms: collision, limits, self
+    grad: torch.Tensor  # (G, N, 7, L) d cost / d x in radians (zero at t = 0)
+    update: torch.Tensor  # (G, N, 7, L) the guidance step applied to the mean, radians
+    colliding: torch.Tensor  # (G, N) bool: some waypoint in collision under the sphere model
+
+
+def decode(x: torch.Tensor, space: str, horizon: int = bernstein.HORIZON) -> torch.Tensor:
+    """(..., 7, L) radians -> (..., H, 7) waypoints."""
+    q = bernstein.decode(x, horizon) if space == "polynomial" else x
+    return q.transpose(-1, -2)
+
+
+def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normalisation, checker: SphereChecker,
+                 guides: tuple[Guide, ...], n: int, start, goal, generator: torch.Generator | None = None,
+                 guidance: bool = True) -> Iterator[Step]:
+    """Yield T + 1 :class:`Step` records of guided sampling from start to goal (7 joints each)."""
+    space = model.config.space
+    device = next(model.parameters()).device
+    if not guides:
+        raise ValueError("guided_steps needs at least one guide (with guidance=False it only reports costs)")
+    g = len(guides)
+    start = torch.as_tensor(start, dtype=torch.float32, device=device)
+    goal = torch.as_tensor(goal, dtype=torch.float32, device=device)
+    start_n = normalisation.normalise(start[..., None])[..., 0]
+    goal_n = normalisation.normalise(goal[..., None])[..., 0]
+    scale = (normalisation.high - normalisation.low).to(device)[:, None] / 2  # d radians / d normalised, (7, 1)
+    x = torch.randn((g, n, model.config.channels, model.config.length), generator=generator, device=device)
+    x = fix_endpoints(x, start_n, goal_n)
+    interior = torch.ones_like(x[0, 0])
+    interior[:, 0] = interior[:, -1] = 0  # the ends are fixed: no guidance there
+
+    def evaluate(x_n: torch.Tensor, with_grad: bool):
+        x_rad = fix_endpoints(normalisation.denormalise(x_n), start, goal).detach().requires_grad_(with_grad)
+        with torch.enable_grad():
+            q = decode(x_rad, space)
+            terms = guide_costs(checker, guides, q)
+            grad = torch.autograd.grad(terms["total"].sum(), x_rad)[0] * interior if with_grad else None
+        colliding = checker.in_collision(q.detach(), self_collision=False).any(-1)
+        return x_rad.detach(), q.detach(), {k: v.detach() for k, v in terms.items()}, grad, colliding
+
+    for t in reversed(range(schedule.steps)):
+        x_rad, q, terms, grad, colliding = evaluate(x, guidance)
+        update = None
+        if guidance:
+            lam = torch.tensor([gd.weight(t) for gd in guides], device=device)[:, None, None, None]
+            grad_n = grad * scale  # chain rule: x_rad = scale * x_n + offset
+            norm = grad_n.flatten(-2).norm(dim=-1)[..., None, None].clamp_min(1e-9)
+            update = -lam * grad_n / norm  # normalised units: each guide's step has size lambda
+        zeros = torch.zeros_like(x)
+        yield Step(t + 1, x_rad, q, terms["total"], terms, zeros if grad is None else grad,
+                   zeros if update is None else update * scale, colliding)
+        x = fix_endpoints(denoise_step(model, schedule, x, t, generator, guidance=update), start_n, goal_n)
+        if not torch.isfinite(x).all():
+            bad = (~torch.isfinite(x)).flatten(1).any(-1).nonzero()[:, 0].tolist()
+            raise SamplerError(f"non-finite values at diffusion step {t} in guide(s) {bad}")
+    x_rad, q, terms, _, colliding = evaluate(x, False)
+    yield Step(0, x_rad, q, terms["total"], terms, torch.zeros_like(x), torch.zeros_like(x), colliding)
