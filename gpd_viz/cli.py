@@ -126,6 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--time-limit", type=float, default=5.0, help="RRT-Connect seconds for the solvable flag")
     test.add_argument("-q", "--quiet", action="store_true")
     test.set_defaults(run=_testset)
+
+    from .diffusion.train import register as register_train
+
+    register_train(commands)
     return parser
 
 

@@ -82,19 +82,20 @@ def guide_costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tens
     swept = torch.tensor([g.kind == "swept" for g in guides], device=q.device)
 
     terms: dict[str, torch.Tensor] = {}
-    zero = q.new_zeros(q.shape[:2])
+    collision = q.new_zeros(q.shape[:2])
     if checker.shapes.count:
-        # intersection: at the waypoints
-        d = signed_distance(checker.shapes, centers) - radii[:, None]  # (G, N, H, S, O)
-        inter = (clearance - d).clamp_min(0).square().sum((-3, -2, -1))
-        # swept: around segment midpoints, radius grown by half the segment
-        mid = (centers[:, :, 1:] + centers[:, :, :-1]) / 2
-        half = (centers[:, :, 1:] - centers[:, :, :-1]).norm(dim=-1) / 2  # (G, N, H-1, S)
-        ds = signed_distance(checker.shapes, mid) - (radii + half)[..., None]
-        sweep = (clearance - ds).clamp_min(0).square().sum((-3, -2, -1))
-        terms["collision"] = torch.where(swept[:, None], sweep, inter)
-    else:
-        terms["collision"] = zero
+        inter = (~swept).nonzero()[:, 0]
+        if len(inter):  # at the waypoints
+            d = signed_distance(checker.shapes, centers[inter]) - radii[:, None]  # (Gi, N, H, S, O)
+            collision = collision.index_put((inter,), (clearance[inter] - d).clamp_min(0).square().sum((-3, -2, -1)))
+        sweep = swept.nonzero()[:, 0]
+        if len(sweep):  # around segment midpoints, radius grown by half the segment
+            c = centers[sweep]
+            mid = (c[:, :, 1:] + c[:, :, :-1]) / 2
+            half = (c[:, :, 1:] - c[:, :, :-1]).norm(dim=-1) / 2  # (Gs, N, H-1, S)
+            ds = signed_distance(checker.shapes, mid) - (radii + half)[..., None]
+            collision = collision.index_put((sweep,), (clearance[sweep] - ds).clamp_min(0).square().sum((-3, -2, -1)))
+    terms["collision"] = collision
     margin = 0.02
     over = (q - robot.upper + margin).clamp_min(0) + (robot.lower + margin - q).clamp_min(0)
     terms["limits"] = over.square().sum((-2, -1)) * _per_guide([g.limit_weight for g in guides], q)[:, None]
