@@ -29,7 +29,9 @@ VIEWPORT = {"width": 800, "height": 500}
 SMALL_VIEWPORT = {"width": 560, "height": 400}
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 START_TIMEOUT = 60.0  # s: importing torch and loading the Panda's meshes takes a few seconds
-RENDER_TIMEOUT = 30.0  # s: software WebGL is slow to draw the first frames
+# s: software WebGL takes seconds per frame on a busy 2-core machine, and a new tab
+# compiles shaders and prefilters the environment map before its first frame.
+RENDER_TIMEOUT = 90.0
 
 needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(),
                                     reason=f"{CHROMIUM} is missing (apt-get install chromium)")
@@ -41,10 +43,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def write_scene(path: Path, name: str, obstacles: list, goal: dict) -> Path:
+def write_scene(path: Path, name: str, obstacles: list, goal: dict) -> None:
     path.write_text(json.dumps({"name": name, "robot": {"finger_opening": 0.04}, "obstacles": obstacles,
                                 "start": READY, "goal": goal}))
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -103,13 +104,25 @@ def browser():
         browser.close()
 
 
-def colour_counts(png: bytes) -> dict[str, int]:
+@pytest.fixture(scope="module")
+def page(browser, app_url):
+    """One tab on the app, shared by the browser tests: under software WebGL every new
+    tab spends seconds compiling shaders before its first frame."""
+    page = open_app(browser, app_url)
+    yield page
+    page.close()
+
+
+def pixels(png: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def colour_counts(rgb: np.ndarray) -> dict[str, int]:
     """Pixels of the colours only the scene has, plus overall measures of a non-blank image.
 
     The thresholds in the tests are far above what the page's own widgets (the green
     "connected" icon, the orange notice bar, the axes gizmo) contribute.
     """
-    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     quantized = (rgb // 16).reshape(-1, 3)
     return {
@@ -127,64 +140,68 @@ def scene_drawn(counts: dict[str, int]) -> bool:
 
 def open_app(browser, url: str, viewport: dict = VIEWPORT):
     page = browser.new_page(viewport=viewport)
+    # For every wait and click: under software WebGL the page answers between slow frames.
+    page.set_default_timeout(RENDER_TIMEOUT * 1000)
     page.goto(url)
-    page.wait_for_selector("canvas", timeout=RENDER_TIMEOUT * 1000)
-    page.get_by_text("Obstacles:").wait_for(timeout=RENDER_TIMEOUT * 1000)
+    page.wait_for_selector("canvas")
+    page.get_by_text("Obstacles:").wait_for()
     return page
 
 
 def wait_for_scene(page) -> tuple[bytes, dict[str, int]]:
-    """Screenshots until the scene shows (meshes arrive and draw after the panel)."""
+    """Screenshots until the scene shows and holds still.
+
+    Meshes arrive after the panel, the canvas fades in, and the camera is framed again
+    once the docked panel has taken its width: the first drawn frame is not the last.
+    """
     page.bring_to_front()  # a background tab draws no frames, and its screenshot waits for one
     deadline = time.monotonic() + RENDER_TIMEOUT
+    previous = None
     while True:
         png = page.screenshot()
-        counts = colour_counts(png)
-        if scene_drawn(counts) or time.monotonic() > deadline:
+        rgb = pixels(png)
+        counts = colour_counts(rgb)
+        still = previous is not None and np.abs(rgb - previous).mean() < 0.5
+        if (scene_drawn(counts) and still) or time.monotonic() > deadline:
             return png, counts
+        previous = rgb
         time.sleep(0.5)
 
 
 @needs_chromium
-def test_page_renders_scene_and_panel(browser, app_url, tmp_path):
-    page = open_app(browser, app_url)
+def test_page_renders_scene_and_panel(page, tmp_path):
     png, counts = wait_for_scene(page)
     (tmp_path / "app.png").write_bytes(png)
     assert scene_drawn(counts), f"scene not visible in {tmp_path / 'app.png'}: {counts}"
     assert page.get_by_text("test shelf").count() >= 1
     assert page.get_by_text("box: 1, cylinder: 1, sphere: 1").count() == 1
-    page.close()
 
 
 @needs_chromium
-def test_two_pages_render_at_once(browser, app_url, tmp_path):
-    pages = [open_app(browser, app_url, SMALL_VIEWPORT) for _ in range(2)]
-    for index, page in enumerate(pages):
-        png, counts = wait_for_scene(page)
+def test_two_pages_render_at_once(browser, app_url, page, tmp_path):
+    second = open_app(browser, app_url, SMALL_VIEWPORT)
+    for index, each in enumerate((second, page)):  # the first tab again: still drawing with a second one open
+        png, counts = wait_for_scene(each)
         (tmp_path / f"page{index}.png").write_bytes(png)
         assert scene_drawn(counts), f"page {index} did not draw the scene: {counts}"
-    for page in pages:
-        page.close()
+    second.close()
 
 
 @needs_chromium
-def test_dropdown_switches_scene_and_survives_a_broken_one(browser, app_url):
-    page = open_app(browser, app_url, SMALL_VIEWPORT)
-
+def test_dropdown_switches_scene_and_survives_a_broken_one(page):
     def choose(label: str) -> None:
         page.get_by_role("combobox", name="Scene").click()  # Mantine's select opens its option list
         page.get_by_role("option", name=label).click()
 
     choose("broken.json")
-    page.get_by_text("Could not load").wait_for(timeout=10_000)
+    page.get_by_text("Could not load").wait_for()
     assert page.get_by_text("invalid JSON").count() == 1
     assert page.get_by_text("Still showing").count() == 1
     choose("pose.json")  # the server is still there and still switches
-    page.get_by_text("pose goal").wait_for(timeout=30_000)
+    page.get_by_text("pose goal").wait_for()
     assert page.get_by_text("Goal IK:").count() == 1
-    choose("shelf.json")  # leave the shared server as the other tests expect it
-    page.get_by_text("test shelf").wait_for(timeout=30_000)
-    page.close()
+    choose("shelf.json")  # leave the shared server and tab as they were
+    page.get_by_text("test shelf").wait_for()
 
 
 def test_missing_scene_exits_2_with_one_line(tmp_path):
@@ -210,3 +227,19 @@ def test_port_in_use_exits_2_with_one_line(scenes):
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
         f"gpd_viz: error: port {port} on 127.0.0.1 is already in use; pick another with --port"]
+
+
+def test_obstacle_quaternions_are_read_as_xyzw():
+    from gpd_viz.scene import scene_from_dict
+    from gpd_viz.viz.scene_view import prepare, wxyz_from_xyzw
+
+    assert wxyz_from_xyzw((0.1, 0.2, 0.3, 0.9)) == (0.9, 0.1, 0.2, 0.3)
+    # A 0.8 m bar along x, turned 90 degrees about z (x y z w), lies along y. Read as
+    # w x y z, the same numbers are half a turn about (0, 1, 1): the bar would stay along x.
+    quarter_turn_z = [0.0, 0.0, 0.7071068, 0.7071068]
+    scene = scene_from_dict({"obstacles": [{"type": "box", "name": "bar", "position": [2.0, 0.0, 0.0],
+                                            "quaternion_xyzw": quarter_turn_z, "size": [0.8, 0.02, 0.02]}],
+                             "start": READY, "goal": {"joints": READY}})
+    bar = prepare(scene).outline[-8:]  # the obstacle's corners come after the robot's
+    np.testing.assert_allclose(bar.min(0), [1.99, -0.4, -0.01], atol=1e-6)
+    np.testing.assert_allclose(bar.max(0), [2.01, 0.4, 0.01], atol=1e-6)

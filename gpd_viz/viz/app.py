@@ -15,6 +15,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import viser
 
 from ..scene import JointGoal, Scene, SceneError, load_scene
@@ -27,13 +28,13 @@ class StartupError(Exception):
     """A reason the server cannot start, phrased for the user."""
 
 
-def scene_choices(scenes_dir: Path, first: Path) -> dict[str, Path]:
-    """Dropdown labels to files: ``scenes_dir/*.json`` by file name, plus ``first`` if it lives elsewhere."""
+def scene_choices(scenes_dir: Path, first: Path) -> tuple[dict[str, Path], str]:
+    """Dropdown labels to files (``scenes_dir/*.json`` by file name, and ``first``), and ``first``'s label."""
     choices = {path.name: path for path in sorted(scenes_dir.glob("*.json"))}
     for label, path in choices.items():
         if path.resolve() == first.resolve():
-            return {label: path, **choices}  # the start-up scene is the dropdown's initial value
-    return {str(first): first, **choices}
+            return choices, label
+    return {str(first): first, **choices}, str(first)
 
 
 def check_port_free(host: str, port: int) -> None:
@@ -49,8 +50,12 @@ def check_port_free(host: str, port: int) -> None:
             pass
     except OSError as e:
         if e.errno == errno.EADDRINUSE:
-            raise StartupError(f"port {port} on {host} is already in use; pick another with --port") from None
+            raise _port_in_use(host, port) from None
         raise StartupError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
+
+
+def _port_in_use(host: str, port: int) -> StartupError:
+    return StartupError(f"port {port} on {host} is already in use; pick another with --port")
 
 
 def _format_joints(joints) -> str:
@@ -88,29 +93,25 @@ class App:
     def __init__(self, server: viser.ViserServer, choices: dict[str, Path], label: str, prepared: PreparedScene):
         self._server = server
         self._choices = choices
-        # Dropdown and connect callbacks run on viser's thread pool: one scene change at a time.
+        # Dropdown and camera callbacks run on viser's thread pool: one change at a time.
         self._lock = threading.Lock()
         self._view = SceneView(server)
+        # Per client: the canvas size and camera position it was last framed with.
+        self._framed: dict[int, tuple[tuple[int, int], np.ndarray]] = {}
         server.scene.set_up_direction("+z")
+        # Beside the canvas, not floating over it, so the framed scene is all in view.
+        server.gui.main_panel.dock_right()
         self._dropdown = server.gui.add_dropdown("Scene", tuple(choices), initial_value=label)
         self._status = server.gui.add_markdown("")
         self._show(prepared, label)
         self._dropdown.on_update(lambda event: self.select(event.target.value))
-        # viser's default camera sits far away and shows the Panda tiny: frame the scene
-        # for every browser tab as it connects.
-        server.on_client_connect(self._frame_client)
-
-    @property
-    def prepared(self) -> PreparedScene:
-        return self._prepared
-
-    @property
-    def status(self) -> str:
-        return self._status.content
+        server.on_client_connect(self._on_connect)
+        server.on_client_disconnect(lambda client: self._framed.pop(client.client_id, None))
 
     def select(self, label: str) -> None:
         """Show the scene file behind a dropdown label, or the reason it cannot be shown."""
         with self._lock:
+            self._status.content = f"Loading `{label}`..."  # IK for a pose goal takes a moment
             try:
                 prepared = prepare(load_scene(self._choices[label]))
             except SceneError as e:
@@ -118,16 +119,36 @@ class App:
                 return
             self._show(prepared, label)
             for client in self._server.get_clients().values():
-                frame_camera(client.camera, prepared)
+                self._frame(client)
 
     def _show(self, prepared: PreparedScene, label: str) -> None:
         self._prepared = prepared
         self._view.show(prepared)
         self._status.content = status_markdown(prepared, label)
 
-    def _frame_client(self, client: viser.ClientHandle) -> None:
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        # viser's default camera sits far away and shows the Panda tiny.
         with self._lock:
-            frame_camera(client.camera, self._prepared)
+            self._frame(client)
+        client.camera.on_update(self._on_camera_update)
+
+    def _on_camera_update(self, camera: viser.CameraHandle) -> None:
+        # A tab reports its canvas before the docked panel takes its share, and windows get
+        # resized: frame again for the new size, unless the user has moved the camera since.
+        with self._lock:
+            framed = self._framed.get(camera.client.client_id)
+            if framed is None:  # disconnected meanwhile
+                return
+            size, position = framed
+            resized = (camera.image_width, camera.image_height) != size
+            untouched = np.allclose(camera.position, position, atol=1e-3)
+            if resized and untouched:
+                self._frame(camera.client)
+
+    def _frame(self, client: viser.ClientHandle) -> None:
+        frame_camera(client.camera, self._prepared)
+        self._framed[client.client_id] = ((client.camera.image_width, client.camera.image_height),
+                                          client.camera.position.copy())
 
 
 def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir: Path = Path("scenes")) -> int:
@@ -136,15 +157,13 @@ def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir
         prepared = prepare(load_scene(scene_path))
         check_port_free(host, port)
     except (SceneError, StartupError) as e:
-        print(f"gpd_viz: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        return _fail(e)
     server = viser.ViserServer(host=host, port=port, label="gpd_viz")
     if server.get_port() != port:  # someone took the port between the check and viser binding it
         server.stop()
-        print(f"gpd_viz: error: port {port} on {host} is already in use; pick another with --port", file=sys.stderr)
-        return EXIT_USAGE
-    choices = scene_choices(scenes_dir, scene_path)
-    App(server, choices, next(iter(choices)), prepared)
+        return _fail(_port_in_use(host, port))
+    choices, label = scene_choices(scenes_dir, scene_path)
+    App(server, choices, label, prepared)
     print(f"gpd_viz: showing {prepared.scene.name} at http://{host}:{port}", flush=True)
     try:
         while True:
@@ -154,3 +173,8 @@ def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir
     finally:
         server.stop()
     return 0
+
+
+def _fail(error: Exception) -> int:
+    print(f"gpd_viz: error: {error}", file=sys.stderr)
+    return EXIT_USAGE

@@ -76,7 +76,7 @@ class PreparedScene:
     urdf: yourdfpy.URDF
     goal_joints: np.ndarray | None  # (7,); None when IK found no solution for a pose goal
     goal_problem: str | None  # why goal_joints is None
-    outline: np.ndarray  # (N, 3) points whose convex hull holds the robot (at start and goal) and obstacles
+    outline: np.ndarray  # (N, 3) points whose convex hull holds the robot (at start and goal), goal and obstacles
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -98,6 +98,8 @@ def prepare(scene: Scene) -> PreparedScene:
     corners = [_box_corners(origin, np.eye(3), np.full(3, LINK_MARGIN)) for origin in link_origins]
     corners += [_box_corners(np.asarray(o.position), _rotation(o.quaternion_xyzw), _half_size(o))
                 for o in scene.obstacles]
+    if isinstance(scene.goal, PoseGoal):  # its axes are drawn even when IK finds no arm to reach them
+        corners.append(_box_corners(np.asarray(scene.goal.position), np.eye(3), np.full(3, LINK_MARGIN)))
     return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners))
 
 
@@ -153,15 +155,16 @@ class SceneView:
     Obstacles, ground and goal frame are redrawn per scene. The two robots (the arm at
     the start, the ghost at the goal) stay and only move: their meshes are megabytes,
     sent again only when a scene brings another URDF.
-    """
 
-    SCENE_ROOT = "/scene"
-    ROBOT_ROOT = "/robot"
-    GHOST_ROOT = "/goal_robot"
+    Whatever is redrawn gets a fresh node name (``/scene_3``, ``/robot_2``): with viser
+    1.1.1, removing nodes and adding ones of the same names in one update left browsers
+    drawing the new boxes with the old ones' poses and sizes.
+    """
 
     def __init__(self, server: viser.ViserServer):
         self._server = server
-        self._scene_root: viser.FrameHandle | None = None
+        self._names_used = 0  # numbers the node names above
+        self._scene_root: viser.FrameHandle | None = None  # obstacles, ground and goal frame
         self._robot_root: viser.FrameHandle | None = None
         self._ghost_root: viser.FrameHandle | None = None
         self._urdf: yourdfpy.URDF | None = None  # the model both robots were built from
@@ -169,18 +172,8 @@ class SceneView:
         self._ghost: ViserUrdf | None = None
 
     def show(self, prepared: PreparedScene) -> None:
-        scene_api = self._server.scene
         with self._server.atomic():  # clients switch from the old scene to the new one in one frame
-            if self._scene_root is not None:
-                self._scene_root.remove()  # removes every node below it too
-            self._scene_root = scene_api.add_frame(self.SCENE_ROOT, show_axes=False)
-            self._add_ground(prepared)
-            for index, obstacle in enumerate(prepared.scene.obstacles):
-                self._add_obstacle(f"{self.SCENE_ROOT}/obstacles/{index}", obstacle)
-            goal = prepared.scene.goal
-            if isinstance(goal, PoseGoal):
-                scene_api.add_frame(f"{self.SCENE_ROOT}/goal_pose", axes_length=0.12, axes_radius=0.006,
-                                    position=goal.position, wxyz=wxyz_from_xyzw(goal.quaternion_xyzw))
+            self._add_scene(prepared)
             if prepared.urdf is not self._urdf:
                 self._add_robots(prepared.urdf)
             opening = prepared.scene.robot.finger_opening
@@ -190,23 +183,37 @@ class SceneView:
             if prepared.goal_joints is not None:
                 self._ghost.update_cfg(urdf_configuration(prepared.urdf, prepared.goal_joints, opening))
 
+    def _fresh_root(self, name: str, old: viser.FrameHandle | None) -> viser.FrameHandle:
+        """A new, uniquely named frame replacing ``old`` and everything below it."""
+        if old is not None:
+            old.remove()
+        self._names_used += 1
+        return self._server.scene.add_frame(f"/{name}_{self._names_used}", show_axes=False)
+
+    def _add_scene(self, prepared: PreparedScene) -> None:
+        self._scene_root = self._fresh_root("scene", self._scene_root)
+        root = self._scene_root.name
+        self._add_ground(f"{root}/ground", prepared)
+        for index, obstacle in enumerate(prepared.scene.obstacles):
+            self._add_obstacle(f"{root}/obstacles/{index}", obstacle)
+        goal = prepared.scene.goal
+        if isinstance(goal, PoseGoal):
+            self._server.scene.add_frame(f"{root}/goal_pose", axes_length=0.12, axes_radius=0.006,
+                                         position=goal.position, wxyz=wxyz_from_xyzw(goal.quaternion_xyzw))
+
     def _add_robots(self, urdf: yourdfpy.URDF) -> None:
-        scene_api = self._server.scene
-        for root in (self._robot_root, self._ghost_root):
-            if root is not None:
-                root.remove()
-        self._robot_root = scene_api.add_frame(self.ROBOT_ROOT, show_axes=False)
-        self.robot = ViserUrdf(self._server, urdf, root_node_name=self.ROBOT_ROOT)
-        self._ghost_root = scene_api.add_frame(self.GHOST_ROOT, show_axes=False)
-        self._ghost = ViserUrdf(self._server, urdf, root_node_name=self.GHOST_ROOT,
+        self._robot_root = self._fresh_root("robot", self._robot_root)
+        self.robot = ViserUrdf(self._server, urdf, root_node_name=self._robot_root.name)
+        self._ghost_root = self._fresh_root("goal_robot", self._ghost_root)
+        self._ghost = ViserUrdf(self._server, urdf, root_node_name=self._ghost_root.name,
                                 mesh_color_override=(*GHOST_COLOR, GHOST_OPACITY))
         self._urdf = urdf
 
-    def _add_ground(self, prepared: PreparedScene) -> None:
+    def _add_ground(self, name: str, prepared: PreparedScene) -> None:
         # A square grid on z = 0 around the robot base, just large enough for the scene.
         reach = np.abs(prepared.outline[:, :2]).max()
         size = 2 * math.ceil(reach * 2 + 0.5) / 2  # whole half-metres past the scene
-        self._server.scene.add_grid(f"{self.SCENE_ROOT}/ground", width=size, height=size, cell_size=0.1,
+        self._server.scene.add_grid(name, width=size, height=size, cell_size=0.1,
                                     section_size=0.5)
 
     def _add_obstacle(self, name: str, obstacle: Obstacle) -> None:
@@ -223,19 +230,19 @@ class SceneView:
 
 
 def frame_camera(camera: viser.CameraHandle, prepared: PreparedScene) -> None:
-    """Point a client's camera so the scene's outline just fits its view, +z up."""
+    """Point a client's camera so the scene's outline just fits its canvas, +z up."""
     low, high = prepared.bounds
     center = (low + high) / 2
     forward = -VIEW_DIRECTION
     right = np.cross(forward, UP)
     right /= np.linalg.norm(right)
     up = np.cross(right, forward)
-    tan_vertical = math.tan(CAMERA_FOV / 2)
-    tan_horizontal = tan_vertical * camera.aspect
+    tan_up = math.tan(CAMERA_FOV / 2)
+    tan_across = tan_up * camera.aspect
     # A point at offset o from the centre, seen from center - d * forward, is at depth
-    # d + o.forward; it is in view once |o.right| <= depth * tan_horizontal (same for up).
+    # d + o.forward; it is in view once |o.right| <= depth * tan_across (same for up).
     offsets = prepared.outline - center
-    depth_needed = np.maximum(np.abs(offsets @ right) / tan_horizontal, np.abs(offsets @ up) / tan_vertical)
+    depth_needed = np.maximum(np.abs(offsets @ right) / tan_across, np.abs(offsets @ up) / tan_up)
     distance = FRAME_MARGIN * float(np.max(depth_needed - offsets @ forward))
     with camera.client.atomic():
         camera.fov = CAMERA_FOV
