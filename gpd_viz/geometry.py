@@ -13,13 +13,15 @@ Conventions
 
 Gradients
 ---------
-Every distance is exact (no smoothing epsilon). The only places where a norm is
-taken of a vector that can be zero (a sphere's centre, a cylinder's axis, a point
-on a box / cylinder surface where the exterior part vanishes) use
-``torch.linalg.vector_norm``, whose gradient at the zero vector is 0 (PyTorch's
-minimum-norm-subgradient convention), so gradients are finite everywhere and no
-``sqrt(x^2 + eps)`` bias is needed. Where faces tie (box edges, interior medial
-surfaces) ``max`` routes the gradient to one face, so it stays a unit normal.
+Every distance is exact (no smoothing epsilon). Gradients w.r.t. the points (and
+robot sphere radii) come from a custom autograd Function, first order only, and
+not w.r.t. the ``Shapes`` tensors: the forward pass also computes each distance's
+analytic gradient, a unit vector (towards the point from its closest surface point
+outside, the nearest face's normal inside), so the backward pass is one product
+and one GEMM. Where faces tie (box edges and corners, interior medial surfaces)
+the first one is taken, so the gradient stays a unit normal; where the direction
+is undefined (a sphere's centre, a cylinder's axis) that part of it is 0, so
+gradients are finite everywhere.
 """
 
 from __future__ import annotations
@@ -295,9 +297,10 @@ def _local_frames(shapes: Shapes) -> Tensor:
 def _norm(*components: Tensor) -> Tensor:
     """``sqrt(sum_i c_i^2)`` of same-shape tensors, elementwise.
 
-    (``torch.hypot`` is scalar code on CPU, several times slower.) The squares may
-    underflow below ``sqrt(finfo.tiny)``; callers divide by ``max(norm, _floor(dtype))``,
-    which keeps directions exact above that length and bounded by 1 below it.
+    (``torch.hypot`` is scalar code on CPU, several times slower.) The squares lose
+    precision or underflow below ``sqrt(finfo.tiny)``; callers divide by
+    ``max(norm, _floor(dtype))``, which keeps directions exact above that length and
+    at most about 1 long below it.
     """
     first, *rest = components
     total = first * first
@@ -335,7 +338,7 @@ def _box(p: Tensor, half_size: Tensor, distance: Tensor, gradient: Tensor | None
     top = torch.maximum(q[0], q[1])
     torch.maximum(top, q[2], out=top)
     if gradient is not None:
-        # One-hot of the first maximal q_i, only inside or on the surface (top <= 0).
+        # One-hot of the first maximal q_i, only inside or on the surface.
         free = top <= 0
         faces = []
         for axis in range(2):
@@ -353,7 +356,9 @@ def _box(p: Tensor, half_size: Tensor, distance: Tensor, gradient: Tensor | None
     torch.copysign(u, p, out=gradient)
 
 
-def _cylinder(p: Tensor, radius: Tensor, half_height: Tensor, distance: Tensor, gradient: Tensor | None) -> None:
+def _cylinder(
+    p: Tensor, radius: Tensor, half_height: Tensor, distance: Tensor, gradient: Tensor | None
+) -> None:
     """Exact SDF of z-axis cylinders and its gradient: the box formula in ``(rho, |p_z|)``.
 
     With ``rho = ||p_xy||``, ``q = (rho - r, |p_z| - h)``, ``u = max(q, 0)``:
@@ -375,10 +380,10 @@ def _cylinder(p: Tensor, radius: Tensor, half_height: Tensor, distance: Tensor, 
     side = radial - radius.unsqueeze(-1)
     cap = p[2].abs().sub_(half_height.unsqueeze(-1))
     top = torch.maximum(side, cap)
-    if gradient is not None:
-        cap_face = top <= 0
-        side_face = (side >= cap).logical_and_(cap_face)
-        cap_face.logical_xor_(side_face)
+    if gradient is not None:  # one-hot of argmax q (side on ties), only inside or on the surface
+        inside = top <= 0
+        side_face = (side >= cap).logical_and_(inside)
+        cap_face = inside.logical_xor_(side_face)
     norm = _norm(side.clamp_min_(0), cap.clamp_min_(0))
     torch.add(norm, top.clamp_max_(0), out=distance)
     if gradient is None:
@@ -407,6 +412,15 @@ def _sphere(p: Tensor, radius: Tensor, distance: Tensor, gradient: Tensor | None
         torch.div(p, norm.clamp_min_(_floor(p.dtype)), out=gradient)
 
 
+def _transposed(matrix: Tensor) -> Tensor:
+    """``matrix.T`` as a contiguous tensor.
+
+    Copied through a 3-D view: PyTorch copies a plain 2-D transpose with a blocked
+    kernel that runs on one thread, several times slower than its generic copy.
+    """
+    return matrix.T.unsqueeze(0).contiguous().squeeze(0)
+
+
 def _evaluate(
     shapes: Shapes, points: Tensor, radii: Tensor | None, with_gradient: bool
 ) -> tuple[Tensor, Tensor | None, Tensor]:
@@ -418,7 +432,7 @@ def _evaluate(
 
     Args:
         shapes: ``O`` obstacles.
-        points: ``(N, 3)`` world points.
+        points: ``(..., 3)`` world points, ``N`` of them.
         radii: ``(N,)`` subtracted from every distance of each point, or None.
         with_gradient: also return the local-frame gradients.
 
@@ -427,13 +441,14 @@ def _evaluate(
         w.r.t. the local coordinates (None unless ``with_gradient``); the ``(3, 3 O)``
         matrix ``W`` of :func:`_local_frames`, which maps them back to the world.
     """
-    b, c, count, n = shapes.box_center.shape[0], shapes.cyl_center.shape[0], shapes.count, points.shape[0]
+    b, c, count = shapes.box_center.shape[0], shapes.cyl_center.shape[0], shapes.count
+    n = math.prod(points.shape[:-1])
     affine = _local_frames(shapes)
     homogeneous = points.new_empty(n, 4)
-    homogeneous[:, :3] = points
+    homogeneous[:, :3].view(points.shape).copy_(points)  # one copy from any layout
     homogeneous[:, 3] = -1
     local = torch.mm(affine.T, homogeneous.T).view(3, count, n)
-    rows = points.new_empty(count, n)
+    distance = points.new_empty(count, n)
     gradient = points.new_empty(3, count, n) if with_gradient else None
 
     box, cyl, sphere = slice(0, b), slice(b, b + c), slice(b + c, count)
@@ -441,12 +456,12 @@ def _evaluate(
     def part(kind: slice) -> Tensor | None:
         return None if gradient is None else gradient[:, kind]
 
-    _box(local[:, box], shapes.box_half_size, rows[box], part(box))
-    _cylinder(local[:, cyl], shapes.cyl_radius, shapes.cyl_half_height, rows[cyl], part(cyl))
-    _sphere(local[:, sphere], shapes.sphere_radius, rows[sphere], part(sphere))
+    _box(local[:, box], shapes.box_half_size, distance[box], part(box))
+    _cylinder(local[:, cyl], shapes.cyl_radius, shapes.cyl_half_height, distance[cyl], part(cyl))
+    _sphere(local[:, sphere], shapes.sphere_radius, distance[sphere], part(sphere))
     if radii is not None:
-        rows.sub_(radii)
-    return rows.T.contiguous(), gradient, affine[:3]
+        distance.sub_(radii)
+    return _transposed(distance), gradient, affine[:3]
 
 
 class _SignedDistance(torch.autograd.Function):
@@ -456,10 +471,11 @@ class _SignedDistance(torch.autograd.Function):
     the closest surface point, or the face normal inside), so the backward pass is
 
     .. math::
-        \\frac{\\partial L}{\\partial x_n} = \\sum_o \\frac{\\partial L}{\\partial d_{no}} R_o \\nabla_p d_{no},
-        \\qquad \\frac{\\partial L}{\\partial r_n} = -\\sum_o \\frac{\\partial L}{\\partial d_{no}},
+        \\frac{\\partial L}{\\partial x_n}
+        = \\sum_o \\frac{\\partial L}{\\partial d_{no}} R_o \\nabla_p d_{no}, \\qquad
+        \\frac{\\partial L}{\\partial r_n} = -\\sum_o \\frac{\\partial L}{\\partial d_{no}},
 
-    one elementwise product and one GEMM with ``W^T``. First order only: the saved
+    one elementwise product and one GEMM with ``W``. First order only: the saved
     gradients are constants, so double backward raises (``once_differentiable``).
     """
 
@@ -467,6 +483,7 @@ class _SignedDistance(torch.autograd.Function):
     def forward(ctx, points: Tensor, radii: Tensor | None, shapes: Shapes) -> Tensor:
         distance, gradient, weight = _evaluate(shapes, points, radii, with_gradient=ctx.needs_input_grad[0])
         ctx.save_for_backward(gradient, weight)
+        ctx.points_shape = points.shape
         return distance
 
     @staticmethod
@@ -475,9 +492,14 @@ class _SignedDistance(torch.autograd.Function):
         gradient, weight = ctx.saved_tensors
         grad_points = grad_radii = None
         if ctx.needs_input_grad[0]:
-            # Transposing the (N, O) upstream gradient once keeps the product contiguous.
-            weighted = gradient * grad_distance.T.contiguous()
-            grad_points = torch.mm(weighted.view(weight.shape[1], grad_distance.shape[0]).T, weight.T)
+            # grad_distance.T via a GEMM with the identity: an exact copy of finite values
+            # (x * 1 plus exact zeros), and BLAS transposes several times faster than
+            # torch's copy does. A non-finite entry turns its point's row to NaN, where
+            # that point's gradient is not finite anyway.
+            eye = torch.eye(grad_distance.shape[1], dtype=grad_distance.dtype, device=grad_distance.device)
+            weighted = gradient * torch.mm(eye, grad_distance.T)  # (3, O, N)
+            world = torch.mm(weight, weighted.view(weight.shape[1], grad_distance.shape[0]))  # (3, N)
+            grad_points = _transposed(world).view(ctx.points_shape)
         if ctx.needs_input_grad[1]:
             grad_radii = -grad_distance.sum(dim=1)
         return grad_points, grad_radii, None
@@ -496,13 +518,12 @@ def _distance(shapes: Shapes, points: Tensor, radii: Tensor | None) -> Tensor:
         raise ValueError(
             "signed distances have no gradients w.r.t. Shapes tensors; detach them or use torch.no_grad()"
         )
-    flat = points.reshape(-1, 3)
     if radii is not None:
         radii = radii.expand(points.shape[:-1]).reshape(-1)
-    if torch.is_grad_enabled() and (flat.requires_grad or (radii is not None and radii.requires_grad)):
-        distance = _SignedDistance.apply(flat, radii, shapes)
+    if torch.is_grad_enabled() and (points.requires_grad or (radii is not None and radii.requires_grad)):
+        distance = _SignedDistance.apply(points, radii, shapes)
     else:
-        distance = _evaluate(shapes, flat, radii, with_gradient=False)[0]
+        distance = _evaluate(shapes, points, radii, with_gradient=False)[0]
     return distance.view(*points.shape[:-1], shapes.count)
 
 

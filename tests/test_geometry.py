@@ -239,6 +239,10 @@ def test_gradcheck_against_finite_differences():
     assert len(points) == 60
     x = torch.tensor(points, requires_grad=True)
     assert torch.autograd.gradcheck(lambda p: signed_distance(shapes, p), (x,), eps=1e-6, atol=1e-6)
+    radii = torch.rand(len(points), dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(
+        lambda p, r: sphere_signed_distance(shapes, p, r), (x, radii), eps=1e-6, atol=1e-6
+    )
 
 
 def point_gradients(shapes: Shapes, points: torch.Tensor) -> torch.Tensor:
@@ -288,7 +292,8 @@ def test_gradients_finite_at_degenerate_points(dtype):
     torch.testing.assert_close(grad[6, 1], torch.tensor([0, 0, 1.0], dtype=dtype))
     torch.testing.assert_close(grad[8, 1], torch.tensor([1.0, 0, 0], dtype=dtype))
     # Where faces tie (edges, corners, medial planes) the box gradient is still one unit normal.
-    torch.testing.assert_close(torch.linalg.vector_norm(grad[:, 0], dim=-1), torch.ones(len(points), dtype=dtype))
+    box_norm = torch.linalg.vector_norm(grad[:, 0], dim=-1)
+    torch.testing.assert_close(box_norm, torch.ones(len(points), dtype=dtype))
 
 
 def reference_signed_distance(shapes: Shapes, points: torch.Tensor) -> torch.Tensor:
@@ -336,6 +341,9 @@ def test_custom_backward_matches_autograd_reference(dtype, tolerance):
     (d, grad), (d_ref, grad_ref) = gradients
     torch.testing.assert_close(d, d_ref, atol=tolerance, rtol=0)
     torch.testing.assert_close(grad, grad_ref, atol=tolerance, rtol=0)
+    with torch.no_grad():  # the path without gradients computes the same distances
+        plain = signed_distance(shapes, torch.tensor(points, dtype=dtype))
+    torch.testing.assert_close(plain, d, atol=0, rtol=0)
 
 
 @pytest.mark.parametrize("leading", [(), (7,), (2, 3, 4)])
@@ -344,12 +352,26 @@ def test_point_gradients_for_any_leading_dims(leading):
     points = torch.randn(*leading, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(6))
     radii = torch.rand(leading[-1:], dtype=torch.float64)  # one radius per last leading index
     weights = torch.randn(*leading, shapes.count, dtype=torch.float64)
-    x = points.clone().requires_grad_(True)
-    (sphere_signed_distance(shapes, x, radii) * weights).sum().backward()
-    assert x.grad.shape == points.shape
-    flat = points.reshape(-1, 3).requires_grad_(True)
-    (reference_signed_distance(shapes, flat) * weights.reshape(-1, shapes.count)).sum().backward()
+    x, r = points.clone().requires_grad_(True), radii.clone().requires_grad_(True)
+    (sphere_signed_distance(shapes, x, r) * weights).sum().backward()
+    assert x.grad.shape == points.shape and r.grad.shape == radii.shape
+    flat, r_ref = points.reshape(-1, 3).requires_grad_(True), radii.clone().requires_grad_(True)
+    d_ref = reference_signed_distance(shapes, flat).reshape(*leading, shapes.count) - r_ref.unsqueeze(-1)
+    (d_ref * weights).sum().backward()
     torch.testing.assert_close(x.grad, flat.grad.reshape(points.shape))
+    torch.testing.assert_close(r.grad, r_ref.grad)
+
+
+def test_non_contiguous_points():
+    shapes = Shapes.build(**MANY, dtype=torch.float64)
+    storage = torch.randn(4, 3, 5, dtype=torch.float64)
+    points = storage.transpose(1, 2).requires_grad_(True)  # (4, 5, 3), last dim strided
+    weights = torch.randn(4, 5, shapes.count, dtype=torch.float64)
+    (signed_distance(shapes, points) * weights).sum().backward()
+    dense = points.detach().contiguous().requires_grad_(True)
+    (signed_distance(shapes, dense) * weights).sum().backward()
+    torch.testing.assert_close(points.grad, dense.grad)
+    torch.testing.assert_close(signed_distance(shapes, points), signed_distance(shapes, dense))
 
 
 def test_gradients_with_empty_kinds():
@@ -360,6 +382,11 @@ def test_gradients_with_empty_kinds():
     points.grad = None
     signed_distance(Shapes.build(), points).sum().backward()
     torch.testing.assert_close(points.grad, torch.zeros(4, 5, 3))
+    no_points = torch.zeros(0, 3, requires_grad=True)
+    d = signed_distance(Shapes.build(**MIXED), no_points)
+    assert d.shape == (0, 3)
+    d.sum().backward()
+    assert no_points.grad.shape == (0, 3)
 
 
 def test_double_backward_and_shape_gradients_are_refused():
