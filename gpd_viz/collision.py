@@ -14,6 +14,7 @@ the safe side: what it calls free is free under pybullet too.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -239,7 +240,6 @@ def compare_with_exact(scene: Scene, robot: Robot, q: torch.Tensor) -> dict[str,
     with torch.no_grad():
         out = {"sphere_obstacle": (spheres.obstacle_distance(q) < 0).flatten(-2).any(-1).cpu().numpy(),
                "sphere_self": (spheres.self_distance(q) < 0).any(-1).cpu().numpy()}
-    reasons = []
     with ExactChecker(scene, robot) as exact:
         reasons = [exact.collision(row) or "" for row in q.double().cpu().numpy()]
     out["exact_obstacle"] = np.array(["obstacle" in r for r in reasons])
@@ -258,6 +258,15 @@ def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
     collision" pairs). Measured on 3,000 random configurations, the remaining
     pairs miss none of pybullet's self-collisions (tests/test_collision.py).
     """
+    i, j = _self_pairs_cpu(str(robot.urdf), robot.finger_opening, robot.dtype)
+    return i.to(robot.device), j.to(robot.device)
+
+
+@functools.lru_cache(maxsize=8)
+def _self_pairs_cpu(urdf: str, finger_opening: float, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """The pairs of :func:`self_collision_pairs`, computed once per robot set-up (every
+    SphereChecker, one per scene, would otherwise redo the 4,000-configuration estimate)."""
+    robot = Robot(urdf, finger_opening, dtype=dtype)
     names = robot.link_names
     chain = ["panda_link0", "panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
              "panda_link6", "panda_link7", "panda_hand"]
@@ -268,11 +277,11 @@ def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
     far = (rank[i] - rank[j]).abs() >= SELF_GAP
     i, j = i[far], j[far]
     generator = torch.Generator().manual_seed(0)
-    lower, upper = robot.lower.cpu(), robot.upper.cpu()
+    lower, upper = robot.lower, robot.upper
     q = lower + (upper - lower) * torch.rand(4000, 7, generator=generator, dtype=lower.dtype)
     with torch.no_grad():
-        c = robot.spheres(q.to(robot.device)).cpu()
-        r = robot.sphere_radii.cpu()
+        c = robot.spheres(q)
+        r = robot.sphere_radii
         overlap = ((c[:, i] - c[:, j]).norm(dim=-1) < r[i] + r[j]).float().mean(0)
     keep = overlap <= SELF_OVERLAP
-    return i[keep].to(robot.device), j[keep].to(robot.device)
+    return i[keep], j[keep]
