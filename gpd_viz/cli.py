@@ -89,6 +89,74 @@ def _testset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from .bench import format_tables, run
+    from .importers import load_problems
+    from .planners import Options, get_planner, load_model
+
+    try:
+        planners = [get_planner(n.strip()) for n in args.planners.split(",") if n.strip()]
+        if not planners:
+            raise ValueError("--planners names no planner")
+        if args.limit is not None and args.limit <= 0:
+            raise ValueError(f"--limit must be positive, got {args.limit}")
+        if args.samples <= 0:
+            raise ValueError(f"--samples must be positive, got {args.samples}")
+        checkpoints = {"polynomial": Path(args.checkpoint)} if args.checkpoint else {}
+        if args.waypoint_checkpoint:
+            checkpoints["waypoint"] = Path(args.waypoint_checkpoint)
+        options = Options(samples=args.samples, seed=args.seed, rrt_time=args.rrt_time, device=args.device,
+                          checkpoints=checkpoints)
+        for space in dict.fromkeys(p.space for p in planners if p.space):
+            load_model(space, options)  # a missing or wrong checkpoint stops the run before it starts
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.json) if args.json else None
+    if out is not None:
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.with_suffix(".tmp").write_text("")
+            out.with_suffix(".tmp").unlink()
+        except OSError as e:
+            print(f"error: {out}: cannot write ({e.strerror or e})", file=sys.stderr)
+            return 2
+    errors: list = []
+    problems = []
+    for path in args.problems:
+        per_set: dict[str, int] = defaultdict(int)
+        for p in load_problems(path, errors):
+            per_set[p.set] += 1
+            if args.limit is None or per_set[p.set] <= args.limit:
+                problems.append(p)
+    for e in errors:
+        print(f"error: {e}", file=sys.stderr)
+    if not problems:
+        print("error: no problems to run", file=sys.stderr)
+        return 2
+
+    from tqdm import tqdm
+
+    records = []
+    bar = tqdm(total=len(problems) * len(planners), desc="bench", unit="plan", disable=args.quiet or None,
+               file=sys.stderr)
+    for record in run(problems, planners, options):
+        records.append(record)
+        bar.update()
+        bar.set_postfix_str(f"{record.set}/{record.problem} {record.planner}")
+        if out is not None and record.planner == planners[-1].name:
+            # after every problem, so an interrupted run keeps what it finished
+            tmp = out.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"records": [r.to_dict() for r in records]}, indent=1))
+            tmp.replace(out)
+    bar.close()
+    print(format_tables(records))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gpd-viz", description="Guided Polynomial Diffusion motion planning")
     commands = parser.add_subparsers(dest="command", required=True, metavar="command")
@@ -126,6 +194,26 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--time-limit", type=float, default=5.0, help="RRT-Connect seconds for the solvable flag")
     test.add_argument("-q", "--quiet", action="store_true")
     test.set_defaults(run=_testset)
+
+    bench = commands.add_parser(
+        "bench", help="run planners on benchmark problems and print success, time, length and jerk",
+        description="Every planner on every problem, each result judged by the exact checker (collision-free, "
+                    "within limits, goal reached: joints within 0.01 rad, or 1 cm and 15 degrees for pose goals). "
+                    "Prints one table per problem set.")
+    bench.add_argument("--problems", nargs="+", required=True, metavar="PATH",
+                       help="scene files, held-out folders, MotionBenchMaker folders, robometrics files")
+    bench.add_argument("--planners", default="gpd,gpds,rrt-connect",
+                       help="comma-separated: pd, gpd, gpd-7g, gpds, pds, gs, waypoint, rrt-connect")
+    bench.add_argument("--limit", type=int, default=None, help="at most N problems per problem set")
+    bench.add_argument("--seed", type=int, default=0, help="problem k is planned with seed S + k")
+    bench.add_argument("--samples", type=int, default=32, help="samples per guide")
+    bench.add_argument("--rrt-time", type=float, default=2.0, help="time limit of rrt-connect, s")
+    bench.add_argument("--checkpoint", default=None, help="polynomial checkpoint (default: the shipped one)")
+    bench.add_argument("--waypoint-checkpoint", default=None, help="waypoint checkpoint (default: the shipped one)")
+    bench.add_argument("--device", default="cpu")
+    bench.add_argument("--json", default=None, metavar="OUT", help='write {"records": [...]} here')
+    bench.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    bench.set_defaults(run=_bench)
 
     from .diffusion.train import register as register_train
 

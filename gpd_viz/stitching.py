@@ -140,11 +140,15 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
     return result
 
 
-def stitch(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, **options) -> StitchResult:
-    """Run :func:`stitch_steps` to the end and return its result."""
-    steps = stitch_steps(checker, candidates, costs, **options)
+def run_to_end(records):
+    """Consume a record generator and return its return value (the result)."""
     while True:
         try:
-            next(steps)
+            next(records)
         except StopIteration as done:
             return done.value
+
+
+def stitch(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, **options) -> StitchResult:
+    """Run :func:`stitch_steps` to the end and return its result."""
+    return run_to_end(stitch_steps(checker, candidates, costs, **options))
