@@ -23,7 +23,7 @@ import torch
 from ._silence import import_pybullet
 from .geometry import Shapes, sphere_signed_distance
 from .robot import ARM_JOINTS, Robot
-from .scene import Box, Cylinder, Scene, Sphere
+from .scene import Attached, Box, Cylinder, Scene, Sphere
 
 MAX_STEP = 0.01  # rad: the densest joint step between checked configurations
 LIMIT_TOL = 1e-6  # rad: float rounding allowed at the joint limits
@@ -80,7 +80,7 @@ class ExactChecker:
     def __init__(self, scene: Scene, robot: Robot | None = None):
         pb = import_pybullet()
         self._pb = pb
-        self.robot = robot or Robot(scene.robot.urdf, scene.robot.finger_opening)
+        self.robot = robot or Robot(scene.robot.urdf, scene.robot.finger_opening, attached=scene.robot.attached)
         self._lower = self.robot.lower.double().cpu().numpy()
         self._upper = self.robot.upper.double().cpu().numpy()
         self.client = pb.connect(pb.DIRECT)
@@ -102,6 +102,7 @@ class ExactChecker:
         self._obstacles: dict[int, str] = {}
         for o in scene.obstacles:
             self._obstacles[self._add_obstacle(o)] = o.name
+        self._held = [self._attach(a, parents) for a in self.robot.attached]
 
     def _disable_adjacent(self, parents: dict[int, int]) -> None:
         """Links joined to each other (ignoring links without geometry) always touch: skip them."""
@@ -118,6 +119,24 @@ class ExactChecker:
             parent = geometric_parent(link)
             if parent is not None:
                 pb.setCollisionFilterPair(self.body, self.body, link, parent, 0, physicsClientId=c)
+
+    def _attach(self, attached: Attached, parents: dict[int, int]) -> tuple[int, int, tuple, tuple, str]:
+        """A held box as its own body, moved with its link at every check. It may touch the link
+        holding it, that link's parent and the link's children (the fingers)."""
+        pb, c = self._pb, self.client
+        index = {name: j for j, name in self._link_names.items()}
+        if attached.link not in index:
+            raise ValueError(f"attached object {attached.box.name!r}: unknown link {attached.link!r}")
+        link = index[attached.link]
+        box = attached.box
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[s / 2 for s in box.size], physicsClientId=c)
+        body = pb.createMultiBody(1.0, shape, physicsClientId=c)  # not static: Bullet skips static-static pairs
+        parent = parents.get(link, -1)
+        while parent >= 0 and not pb.getCollisionShapeData(self.body, parent, physicsClientId=c):
+            parent = parents.get(parent, -1)  # the nearest ancestor with geometry
+        for other in [link, parent, *(j for j, p in parents.items() if p == link)]:
+            pb.setCollisionFilterPair(body, self.body, -1, other, 0, physicsClientId=c)
+        return body, link, box.position, box.quaternion_xyzw, box.name
 
     def _add_obstacle(self, o) -> int:
         pb, c = self._pb, self.client
@@ -164,11 +183,21 @@ class ExactChecker:
         pb, c, body = self._pb, self.client, self.body
         for j, value in zip(self._arm, q):
             pb.resetJointState(body, j, float(value), physicsClientId=c)
+        for held, link, position, quaternion, _ in self._held:
+            frame = pb.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=c)
+            pose = pb.multiplyTransforms(frame[4], frame[5], position, quaternion)
+            pb.resetBasePositionAndOrientation(held, pose[0], pose[1], physicsClientId=c)
         pb.performCollisionDetection(physicsClientId=c)
+        held_names = {h[0]: h[4] for h in self._held}
         for contact in pb.getContactPoints(physicsClientId=c):
             if contact[8] >= 0:  # within the contact threshold but not touching
                 continue
             a, b, link_a, link_b = contact[1], contact[2], contact[3], contact[4]
+            if a in held_names or b in held_names:
+                held, other, other_link = (a, b, link_b) if a in held_names else (b, a, link_a)
+                what = (f"obstacle '{self._obstacles[other]}'" if other in self._obstacles else
+                        self._link_names[other_link] if other == body else f"held object '{held_names[other]}'")
+                return f"held object '{held_names[held]}' collides with {what} ({-contact[8] * 1000:.1f} mm deep)"
             if a == body and b == body:
                 names = sorted((self._link_names[link_a], self._link_names[link_b]))
                 return f"self-collision: {names[0]} with {names[1]} ({-contact[8] * 1000:.1f} mm deep)"
@@ -258,15 +287,17 @@ def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
     collision" pairs). Measured on 3,000 random configurations, the remaining
     pairs miss none of pybullet's self-collisions (tests/test_collision.py).
     """
-    i, j = _self_pairs_cpu(str(robot.urdf), robot.finger_opening, robot.dtype)
+    i, j = _self_pairs_cpu(str(robot.urdf), robot.finger_opening, robot.dtype, robot.attached)
     return i.to(robot.device), j.to(robot.device)
 
 
 @functools.lru_cache(maxsize=8)
-def _self_pairs_cpu(urdf: str, finger_opening: float, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+def _self_pairs_cpu(urdf: str, finger_opening: float, dtype: torch.dtype, attached: tuple
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
     """The pairs of :func:`self_collision_pairs`, computed once per robot set-up (every
-    SphereChecker, one per scene, would otherwise redo the 4,000-configuration estimate)."""
-    robot = Robot(urdf, finger_opening, dtype=dtype)
+    SphereChecker, one per scene, would otherwise redo the 4,000-configuration estimate).
+    A held object's spheres rank with the link holding it."""
+    robot = Robot(urdf, finger_opening, dtype=dtype, attached=attached)
     names = robot.link_names
     chain = ["panda_link0", "panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
              "panda_link6", "panda_link7", "panda_hand"]

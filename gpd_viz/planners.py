@@ -67,7 +67,7 @@ class Context:
     @classmethod
     def build(cls, scene: Scene, device: torch.device | str = "cpu", seed: int = 0) -> Context:
         """Checkers for ``scene`` and its resolved goal; :class:`ProblemError` if start or goal is invalid."""
-        robot = _robot(scene.robot.urdf, scene.robot.finger_opening, str(device))
+        robot = _robot(scene.robot.urdf, scene.robot.finger_opening, str(device), scene.robot.attached)
         exact = ExactChecker(scene, robot)
         report = check_problem(scene, exact, seed)
         if not report.valid:
@@ -87,8 +87,8 @@ class Context:
 
 
 @lru_cache(maxsize=4)
-def _robot(urdf: str | None, finger_opening: float, device: str) -> Robot:
-    return Robot(urdf, finger_opening, device)
+def _robot(urdf: str | None, finger_opening: float, device: str, attached: tuple) -> Robot:
+    return Robot(urdf, finger_opening, device, attached=attached)
 
 
 @dataclass(frozen=True)

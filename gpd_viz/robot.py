@@ -24,7 +24,8 @@ from pathlib import Path
 import torch
 
 from ._silence import silenced
-from .scene import DEFAULT_FINGER_OPENING
+from .geometry import quaternion_xyzw_to_matrix
+from .scene import DEFAULT_FINGER_OPENING, Attached, Box
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # the Panda's usual "ready" pose
@@ -104,6 +105,20 @@ def _load_spheres(names: list[str]) -> tuple[list[int], list[list[float]], list[
     return link_index, centers, radii
 
 
+def box_spheres(box: Box) -> tuple[list[list[float]], float]:
+    """Equal spheres covering a box: a grid of near-cubic cells, each inside its cell's circumsphere.
+
+    Returns the centres (in the frame the box's pose is given in) and the radius.
+    """
+    size = torch.tensor(box.size, dtype=torch.float64)
+    cells = torch.ceil(size / size.min() - 1e-9).long()  # cells per axis: the shortest edge sets the cell
+    axes = [((torch.arange(int(n), dtype=torch.float64) + 0.5) / n - 0.5) * s for n, s in zip(cells, size)]
+    local = torch.cartesian_prod(*axes).reshape(-1, 3)
+    rotation = quaternion_xyzw_to_matrix(torch.tensor(box.quaternion_xyzw, dtype=torch.float64))
+    centers = local @ rotation.T + torch.tensor(box.position, dtype=torch.float64)
+    return centers.tolist(), float((size / cells).norm() / 2)
+
+
 class Robot:
     """The Panda arm with a fixed finger opening, on one device and dtype.
 
@@ -111,9 +126,11 @@ class Robot:
     """
 
     def __init__(self, urdf: str | Path | None = None, finger_opening: float = DEFAULT_FINGER_OPENING,
-                 device: torch.device | str | None = None, dtype: torch.dtype = torch.float32):
+                 device: torch.device | str | None = None, dtype: torch.dtype = torch.float32,
+                 attached: tuple[Attached, ...] = ()):
         self.urdf = Path(urdf) if urdf is not None else panda_urdf_path()
         self.finger_opening = float(finger_opening)
+        self.attached = tuple(attached)
         self.device, self.dtype = torch.device(device or "cpu"), dtype
         frames, limits = _read_tree(str(self.urdf))
         self._frames = frames
@@ -122,6 +139,13 @@ class Robot:
         self.lower = torch.tensor([lo for lo, _ in limits], **opts)  # (7,)
         self.upper = torch.tensor([hi for _, hi in limits], **opts)  # (7,)
         link_index, centers, radii = _load_spheres(self.link_names)
+        for a in self.attached:  # held objects are more spheres of the holding link
+            if a.link not in self.link_names:
+                raise ValueError(f"attached object {a.box.name!r}: unknown link {a.link!r}")
+            box_centers, box_radius = box_spheres(a.box)
+            link_index += [self.link_names.index(a.link)] * len(box_centers)
+            centers += box_centers
+            radii += [box_radius] * len(box_centers)
         self.sphere_link = torch.tensor(link_index, dtype=torch.long, device=self.device)  # (S,)
         self.sphere_local = torch.tensor(centers, **opts)  # (S, 3) in the link frame
         self.sphere_radii = torch.tensor(radii, **opts)  # (S,)

@@ -65,9 +65,18 @@ Obstacle = Union[Box, Cylinder, Sphere]
 
 
 @dataclass(frozen=True)
+class Attached:
+    """A box held by the robot: rigidly fixed to ``link``, its pose given in that link's frame."""
+
+    link: str
+    box: Box
+
+
+@dataclass(frozen=True)
 class RobotSetup:
     urdf: str | None = None  # None: franka_panda/panda.urdf from pybullet_data
     finger_opening: float = DEFAULT_FINGER_OPENING  # per finger joint, metres
+    attached: tuple[Attached, ...] = ()  # objects in the hand: part of the robot for costs and verdicts
 
 
 @dataclass(frozen=True)
@@ -199,6 +208,16 @@ def _obstacle(r: _Reader, obj: Any, path: str, index: int) -> Obstacle:
     return Sphere(name, position, radius, quaternion)  # type: ignore[arg-type]
 
 
+def _attached(r: _Reader, obj: Any, path: str, index: int) -> Attached:
+    if not isinstance(obj, dict):
+        raise r.fail(path, f"must be an object, got {_kind(obj)}")
+    if obj.get("type") != "box":
+        raise r.fail(_join(path, "type"), f"attached objects must be boxes, got {obj.get('type')!r}")
+    link = r.string(r.get(obj, "link", path, required=False, default=DEFAULT_GOAL_LINK), _join(path, "link"))
+    box = _obstacle(r, {k: v for k, v in obj.items() if k != "link"}, path, index)
+    return Attached(link, box)  # type: ignore[arg-type]
+
+
 def _joints(r: _Reader, value: Any, path: str) -> Joints:
     return r.vector(value, ARM_DOF, path)
 
@@ -242,7 +261,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
     robot_obj = r.get(data, "robot", "", required=False, default={})
     if not isinstance(robot_obj, dict):
         raise r.fail("robot", f"must be an object, got {_kind(robot_obj)}")
-    unknown = set(robot_obj) - {"urdf", "finger_opening"}
+    unknown = set(robot_obj) - {"urdf", "finger_opening", "attached"}
     if unknown:
         raise r.fail("robot", f"unknown field(s): {', '.join(sorted(unknown))}")
     urdf = robot_obj.get("urdf")
@@ -253,6 +272,11 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
     opening = r.number(robot_obj.get("finger_opening", DEFAULT_FINGER_OPENING), "robot.finger_opening")
     if not 0.0 <= opening <= 0.1:
         raise r.fail("robot.finger_opening", f"must be within [0, 0.1] m per finger, got {opening}")
+
+    attached_obj = robot_obj.get("attached", [])
+    if not isinstance(attached_obj, list):
+        raise r.fail("robot.attached", f"must be a list, got {_kind(attached_obj)}")
+    attached = tuple(_attached(r, a, f"robot.attached[{i}]", i) for i, a in enumerate(attached_obj))
 
     obstacles_obj = r.get(data, "obstacles", "", required=False, default=[])
     if not isinstance(obstacles_obj, list):
@@ -271,7 +295,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
         obstacles=obstacles,
         start=_joints(r, r.get(data, "start", ""), "start"),
         goal=_goal(r, r.get(data, "goal", ""), "goal"),
-        robot=RobotSetup(urdf, opening),
+        robot=RobotSetup(urdf, opening, attached),
         source=source,
         meta=meta,
     )
@@ -329,6 +353,8 @@ def scene_to_dict(scene: Scene) -> dict:
     robot: dict = {"finger_opening": scene.robot.finger_opening}
     if scene.robot.urdf is not None:
         robot["urdf"] = scene.robot.urdf
+    if scene.robot.attached:
+        robot["attached"] = [{**_obstacle_dict(a.box), "link": a.link} for a in scene.robot.attached]
     out = {"format": FORMAT, "name": scene.name, "robot": robot,
            "obstacles": [_obstacle_dict(o) for o in scene.obstacles],
            "start": list(scene.start), "goal": goal}

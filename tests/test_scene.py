@@ -38,6 +38,16 @@ def test_bundled_scenes_load():
         assert len(scene.start) == 7
 
 
+def test_attached_objects_round_trip(tmp_path):
+    held = {"type": "box", "name": "cup", "link": "panda_hand", "position": [0, 0, 0.12],
+            "quaternion_xyzw": [0, 0, 0, 1], "size": [0.05, 0.05, 0.08]}
+    scene = scene_from_dict({**VALID, "robot": {"attached": [held]}}, source="demo.json")
+    (a,) = scene.robot.attached
+    assert a.link == "panda_hand" and a.box == Box("cup", (0, 0, 0.12), (0, 0, 0, 1), (0.05, 0.05, 0.08))
+    save_scene(scene, tmp_path / "s.json")
+    assert load_scene(tmp_path / "s.json").robot == scene.robot
+
+
 def test_round_trip(tmp_path):
     scene = scene_from_dict(VALID, source="demo.json")
     assert isinstance(scene.obstacles[0], Box) and scene.obstacles[0].size == (0.8, 1.2, 0.02)
@@ -76,6 +86,12 @@ def test_pose_goal_and_quaternion_normalised():
     (lambda d: d.update(goal={"pose": 1}), "goal", "joints"),
     (lambda d: d.update(goal={"position": [0, 0, 0]}), "goal.quaternion_xyzw", "missing"),
     (lambda d: d.update(robot={"finger_opening": 0.5}), "robot.finger_opening", "[0, 0.1]"),
+    (lambda d: d.update(robot={"attached": {"type": "box"}}), "robot.attached", "must be a list"),
+    (lambda d: d.update(robot={"attached": [{"type": "sphere", "position": [0, 0, 0], "radius": 0.1}]}),
+     "robot.attached[0].type", "must be boxes"),
+    (lambda d: d.update(robot={"attached": [{"type": "box", "position": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 1],
+                                             "size": [0.1, 0, 0.1]}]}),
+     "robot.attached[0].size", "positive"),
     (lambda d: d.update(obstacles={}), "obstacles", "must be a list"),
     (lambda d: d["obstacles"][1].update(name="table"), "obstacles", "unique"),
     (lambda d: d.update(extra=1), "", "extra"),
