@@ -91,7 +91,7 @@ def test_pose_goal_and_quaternion_normalised():
      "robot.attached[0].type", "must be boxes"),
     (lambda d: d.update(robot={"attached": [{"type": "box", "position": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 1],
                                              "size": [0.1, 0, 0.1]}]}),
-     "robot.attached[0].size", "positive"),
+     "robot.attached[0].size[1]", "positive"),
     (lambda d: d.update(obstacles={}), "obstacles", "must be a list"),
     (lambda d: d["obstacles"][1].update(name="table"), "obstacles", "unique"),
     (lambda d: d.update(extra=1), "", "extra"),
