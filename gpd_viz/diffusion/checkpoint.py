@@ -135,6 +135,8 @@ def write_model_card(checkpoint_path: str | Path) -> Path:
         f"- final loss (mean epsilon MSE over the last steps): {_fmt(card.get('final_loss'))}",
         f"- batch size: {card.get('batch_size', '?')} per process x {card.get('world_size', 1)} process(es), "
         f"lr {card.get('lr', '?')} (AdamW), EMA decay {card.get('ema_decay', '?')}",
+        f"- training time: {_fmt(card.get('train_seconds'))} s on {card.get('device', '?')}, "
+        f"{_fmt(card.get('epoch_seconds'))} s per epoch (one pass over the trajectories)",
         f"- date: {card.get('date', '?')}",
         "",
         "## Architecture",

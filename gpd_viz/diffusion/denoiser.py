@@ -91,15 +91,18 @@ class ModelConfig:
 
 
 def default_config(space: str) -> ModelConfig:
-    """The shipped sizes: small for the polynomial prior (the planner runs it on CPU), MPD's for waypoints.
+    """The shipped sizes: small, since the planner runs the network 64 times per plan on CPU.
 
     8 control points need little: kernel 3 over 8 -> 4 -> 2 already sees the whole
     trajectory at the bottom level, and base 16 keeps a 224-sample step fast on CPU.
-    The waypoint baseline uses MPD's temporal UNet (base 32, mults 1, 2, 4, kernel 5).
+    The waypoint baseline has the same widths with MPD's kernel 5 over 50 -> 25 -> 13
+    (273 k parameters against 182 k), so that the comparison is of the trajectory
+    representation, not of network size (MPD's base 32 is 1.0 M parameters and trains
+    2.3x slower here).
     """
     if space == "polynomial":
         return ModelConfig(space, base=16, kernel_size=3)
-    return ModelConfig(space, base=32, kernel_size=5)
+    return ModelConfig(space, base=16, kernel_size=5)
 
 
 class SinusoidalEmbedding(nn.Module):

@@ -85,9 +85,9 @@ def train(config: ModelConfig, data_dir: str | Path, out_path: str | Path, steps
         model.to(dev)
         ema = copy.deepcopy(model).requires_grad_(False)
         optimiser = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
-        normalisation, step, losses = Normalisation.fit(data.x), 0, []
+        normalisation, step, losses, seconds_before = Normalisation.fit(data.x), 0, [], 0.0
         if resume and state_path.exists():
-            normalisation, step, losses = _load_state(state_path, config, seed, model, ema, optimiser)
+            normalisation, step, losses, seconds_before = _load_state(state_path, config, seed, model, ema, optimiser)
         for group in optimiser.param_groups:  # a resumed run may change the learning rate
             group["lr"] = lr
         x = normalisation.normalise(data.x).to(dev)  # (N, 7, L) in [-1, 1]
@@ -97,12 +97,14 @@ def train(config: ModelConfig, data_dir: str | Path, out_path: str | Path, steps
         def save():
             if rank != 0:
                 return
+            seconds = seconds_before + time.perf_counter() - started
             card = _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, world,
-                         _command(config, data.path, out_path, steps, batch_size, lr, seed, save_every, world))
+                         _command(config, data.path, out_path, steps, batch_size, lr, seed, save_every, world),
+                         seconds, str(dev))
             save_checkpoint(out_path, ema.state_dict(), config, normalisation, card)
             atomic_save({"format": TRAIN_STATE_FORMAT, "config": config.to_dict(), "seed": seed, "step": step,
                          "model": model.state_dict(), "ema": ema.state_dict(), "optimiser": optimiser.state_dict(),
-                         "normalisation": normalisation.to_dict(),
+                         "normalisation": normalisation.to_dict(), "seconds": seconds,
                          "losses": torch.tensor(losses, dtype=torch.float64)},  # float64: exact on resume
                         state_path)
 
@@ -174,7 +176,8 @@ def _load_state(path: Path, config: ModelConfig, seed: int, model, ema, optimise
     model.load_state_dict(state["model"])
     ema.load_state_dict(state["ema"])
     optimiser.load_state_dict(state["optimiser"])
-    return Normalisation.from_dict(state["normalisation"]), int(state["step"]), state["losses"].tolist()
+    return (Normalisation.from_dict(state["normalisation"]), int(state["step"]), state["losses"].tolist(),
+            float(state.get("seconds", 0.0)))
 
 
 def _init_distributed(device: str) -> tuple[int, int, bool]:
@@ -215,8 +218,13 @@ def _progress(total: int, initial: int, disable: bool):
                 file=sys.stderr, dynamic_ncols=True)
 
 
-def _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, world, command) -> dict:
+def _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, world, command, seconds,
+          device) -> dict:
+    epochs = step * batch_size * world / max(int(data.x.shape[0]), 1)
     return {
+        "train_seconds": seconds,  # all runs of a resumed training together
+        "epoch_seconds": seconds / epochs if epochs else None,
+        "device": device,
         "data": {"trajectories": int(data.x.shape[0]), "scenes": data.scenes, "families": data.families,
                  "path": data.path},
         "steps": step,
