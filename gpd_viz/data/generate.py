@@ -67,7 +67,7 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
     from ..robot import Robot
     from ..scene import JointGoal, RobotSetup, Scene
     from .expert import expert_trajectory
-    from .scenegen import family_scene, neutral, task_configs
+    from .scenegen import KINDS, endpoints, family_scene, neutral, task_configs
 
     rng = np.random.default_rng([config.seed, scene_index])
     family = config.families[scene_index % len(config.families)]
@@ -83,11 +83,10 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
             stats["scene_without_tasks"] += 1
             return
         for k in range(config.problems_per_scene):
-            kind = ("task_task", "neutral_task", "task_neutral")[k % 3] if homes else "task_task"
+            kind = KINDS[k % len(KINDS)] if homes else "task_task"
             i, j = rng.choice(len(tasks), size=2, replace=False)
             home = homes[k % len(homes)] if homes else None
-            start, goal = {"task_task": (tasks[i], tasks[j]), "neutral_task": (home, tasks[i]),
-                           "task_neutral": (tasks[i], home)}[kind]
+            start, goal = endpoints(kind, tasks[i], tasks[j], home)
             expert = expert_trajectory(checker, spheres, start, goal, time_limit=config.time_limit,
                                        seed=int(rng.integers(2**31 - 1)))
             if not np.isnan(expert.fit_error):

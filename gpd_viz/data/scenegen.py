@@ -250,6 +250,14 @@ def task_configs(targets: list[Target], checker: ExactChecker, rng: np.random.Ge
     return out
 
 
+KINDS = ("task_task", "neutral_task", "task_neutral")  # motions in the data: between tasks, from / to neutral
+
+
+def endpoints(kind: str, task_a, task_b, home) -> tuple:
+    """(start, goal) of a problem of ``kind`` from two task configurations and a neutral one."""
+    return {"task_task": (task_a, task_b), "neutral_task": (home, task_a), "task_neutral": (task_a, home)}[kind]
+
+
 def make_problem(family: str, seed: int, name: str | None = None,
                  finger_opening: float = 0.04, max_tries: int = 20) -> Scene:
     """One scene of ``family`` with a valid start and goal, deterministic in ``seed``."""
@@ -260,14 +268,13 @@ def make_problem(family: str, seed: int, name: str | None = None,
         scene = Scene(name or f"{family}_{seed}", tuple(obstacles), READY, JointGoal(READY),
                       RobotSetup(None, finger_opening))
         with ExactChecker(scene, robot) as checker:
-            kind = rng.choice(["task_task", "neutral_task", "task_neutral"])
+            kind = rng.choice(KINDS)
             tasks = task_configs(targets, checker, rng, 2 if kind == "task_task" else 1)
             if len(tasks) < (2 if kind == "task_task" else 1):
                 continue
             home = next((q for q in (neutral(rng) for _ in range(10)) if checker.config_problem(q) is None), None)
             if home is None and kind != "task_task":
                 continue
-            start, goal = {"task_task": (tasks[0], tasks[-1]), "neutral_task": (home, tasks[0]),
-                           "task_neutral": (tasks[0], home)}[kind]
+            start, goal = endpoints(kind, tasks[0], tasks[-1], home)
             return Scene(scene.name, scene.obstacles, start, JointGoal(goal), scene.robot)
     raise RuntimeError(f"{family} seed {seed}: no valid start and goal after {max_tries} scenes")
