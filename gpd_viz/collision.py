@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from ._silence import import_pybullet
-from .geometry import Shapes, sphere_signed_distance
+from .geometry import Shapes, signed_distance, sphere_signed_distance
 from .robot import ARM_JOINTS, Robot
 from .scene import Attached, Box, Cylinder, Scene, Sphere
 
@@ -29,6 +29,7 @@ MAX_STEP = 0.01  # rad: the densest joint step between checked configurations
 LIMIT_TOL = 1e-6  # rad: float rounding allowed at the joint limits
 SELF_GAP = 2  # links this many joints apart or more are checked against each other
 SELF_OVERLAP = 0.1  # sphere pairs overlapping this often in random configurations are neighbours
+BROAD_SLACK = 1e-4  # m: broad phases keep this much extra, for float rounding of the rigid offsets
 
 
 def scene_shapes(scene: Scene, dtype: torch.dtype = torch.float32, device=None) -> tuple[Shapes, list[str]]:
@@ -233,6 +234,66 @@ class SphereChecker:
         self.shapes, self.obstacle_names = scene_shapes(scene, robot.dtype, robot.device)
         self.margin = margin
         self.self_pairs = self_collision_pairs(robot)
+        self._link_pairs = _group_by_link_pair(robot, self.self_pairs)
+
+    def distance_bound(self, centers: torch.Tensor) -> torch.Tensor:
+        """(..., S, 3) sphere centres -> (..., S) a lower bound on each centre's signed distance to the obstacles.
+
+        The broad phase: the exact distance of each link's anchor sphere, less the sphere's rigid offset from it
+        (distances are 1-Lipschitz), so only about a fifth of the points are evaluated. No gradient.
+        """
+        robot = self.robot
+        with torch.no_grad():
+            anchor = signed_distance(self.shapes, centers[..., robot.anchors, :]).amin(-1)  # (..., A)
+            return anchor[..., robot.sphere_group] - robot.sphere_reach - BROAD_SLACK
+
+    def obstacle_hits(self, centers: torch.Tensor, bound: torch.Tensor | None = None) -> torch.Tensor:
+        """(..., S, 3) sphere centres -> (...) bool: some sphere, grown by the margin, penetrates an obstacle.
+
+        Exact distances only where ``bound`` (default :meth:`distance_bound`) allows a penetration.
+        """
+        hit = torch.zeros(centers.shape[:-2], dtype=torch.bool, device=centers.device)
+        if not self.shapes.count:
+            return hit
+        with torch.no_grad():
+            radii = self.robot.sphere_radii + self.margin
+            bound = self.distance_bound(centers) if bound is None else bound
+            candidates = (bound < radii).flatten().nonzero()[:, 0]
+            spheres = radii.shape[0]
+            depth = signed_distance(self.shapes, centers.reshape(-1, 3)[candidates]).amin(-1)
+            inside = depth - radii[candidates % spheres] < 0
+            hit.view(-1)[candidates[inside] // spheres] = True
+            return hit
+
+    def close_self_pairs(self, centers: torch.Tensor, within: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """Which (configuration, pair) of (..., S, 3) centres and ``self_pairs`` have a gap below ``within``.
+
+        A broad phase keeps a link pair's sphere pairs only where the balls around the two anchors
+        (:attr:`Robot.anchor_bound`) come closer than ``within``; the kept gaps are then computed exactly.
+        Returns indices (K,) into the flattened configurations and into the pairs. No gradient.
+        """
+        robot = self.robot
+        a, b, counts, starts, order = self._link_pairs
+        spheres = centers.shape[-2]
+        with torch.no_grad():
+            anchor = centers.reshape(-1, spheres, 3)[:, robot.anchors]  # (M, A, 3)
+            gap = (anchor[:, a] - anchor[:, b]).norm(dim=-1) - robot.anchor_bound[a] - robot.anchor_bound[b]
+            config, link_pair = (gap < within + BROAD_SLACK).nonzero(as_tuple=True)
+            # Expand each kept link pair to its sphere pairs, a contiguous run of ``order``.
+            n = counts[link_pair]
+            offset = starts[link_pair] - (n.cumsum(0) - n)
+            config, offset = config.repeat_interleave(n), offset.repeat_interleave(n)
+            pair = order[offset + torch.arange(len(config), device=config.device)]
+            close = self.self_gap(centers, config, pair) < within
+            return config[close], pair[close]
+
+    def self_gap(self, centers: torch.Tensor, config: torch.Tensor, pair: torch.Tensor) -> torch.Tensor:
+        """(K,) gaps between the spheres of ``self_pairs[pair]`` in flattened configurations ``config``."""
+        i, j = self.self_pairs[0][pair], self.self_pairs[1][pair]
+        spheres, radii = centers.shape[-2], self.robot.sphere_radii
+        flat = centers.reshape(-1, 3)  # index_select on rows: much faster than a 2-D gather
+        apart = flat.index_select(0, config * spheres + i) - flat.index_select(0, config * spheres + j)
+        return apart.norm(dim=-1) - radii[i] - radii[j]
 
     def obstacle_distance(self, q: torch.Tensor) -> torch.Tensor:
         """(..., 7) -> (..., S, O) signed distance of every robot sphere to every obstacle."""
@@ -249,11 +310,10 @@ class SphereChecker:
     def in_collision(self, q: torch.Tensor, self_collision: bool = True) -> torch.Tensor:
         """(..., 7) -> (...) bool: some sphere touches an obstacle (or, optionally, another link)."""
         with torch.no_grad():
-            hit = torch.zeros(q.shape[:-1], dtype=torch.bool, device=q.device)
-            if self.shapes.count:
-                hit |= (self.obstacle_distance(q) < 0).flatten(-2).any(-1)
+            centers = self.robot.spheres(q)
+            hit = self.obstacle_hits(centers)
             if self_collision:
-                hit |= (self.self_distance(q) < 0).any(-1)
+                hit.view(-1)[self.close_self_pairs(centers, 2 * self.margin)[0]] = True
             return hit
 
     def valid(self, q: torch.Tensor) -> torch.Tensor:
@@ -274,6 +334,16 @@ def compare_with_exact(scene: Scene, robot: Robot, q: torch.Tensor) -> dict[str,
     out["exact_obstacle"] = np.array(["obstacle" in r for r in reasons])
     out["exact_self"] = np.array([r.startswith("self") for r in reasons])
     return out
+
+
+def _group_by_link_pair(robot: Robot, pairs: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, ...]:
+    """Sphere pairs sorted by the link pair they join: the link pairs (anchor groups a, b), their pair
+    counts and first positions in ``order``, and ``order`` (indices into ``pairs``)."""
+    groups = len(robot.anchors)
+    key = robot.sphere_group[pairs[0]] * groups + robot.sphere_group[pairs[1]]
+    order = key.argsort(stable=True)
+    keys, counts = key[order].unique_consecutive(return_counts=True)
+    return keys // groups, keys % groups, counts, counts.cumsum(0) - counts, order
 
 
 def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:

@@ -15,7 +15,13 @@ serves all guides of a GPD-nG run.
   both waypoints are clear (the "tunnelling" that waypoint costs miss).
 - **Joint limits**: ``sum relu(q - upper + m)^2 + relu(lower + m - q)^2``.
 - **Self-collision**: ``sum relu(m - d_self)^2`` over the sphere pairs of
-  :func:`gpd_viz.collision.self_collision_pairs`.
+  :func:`gpd_viz.collision.self_collision_pairs`, at every ``SELF_STRIDE``-th waypoint
+  (the wrist's sphere pairs are always near each other, so this term is the costliest;
+  on smooth trajectories the self distance changes slowly along the path).
+
+Broad phases keep this fast without changing a value: a term is evaluated only where
+a lower bound on its distance (each link's anchor sphere, :class:`gpd_viz.robot.Robot`)
+allows it to be non-zero, so most sphere/obstacle points and sphere pairs are skipped.
 """
 
 from __future__ import annotations
@@ -67,41 +73,87 @@ PRESETS: dict[str, tuple[Guide, ...]] = {
 }
 
 
+SELF_CLEARANCE = 0.01  # m: the self term penalises sphere pairs closer than this
+SELF_STRIDE = 5  # the self term looks at waypoints 0, 5, 10, ...: 5x cheaper than every waypoint
+LIMIT_MARGIN = 0.02  # rad: the limit term starts this far inside the joint limits
+
+
 def _per_guide(values: list[float], like: torch.Tensor) -> torch.Tensor:
     return torch.tensor(values, dtype=like.dtype, device=like.device)
 
 
 def guide_costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor) -> dict[str, torch.Tensor]:
     """Costs of trajectories q (G, N, H, 7) under guide g for batch g: terms (G, N) and their sum ``total``."""
+    return _costs(checker, guides, q, with_collisions=False)[0]
+
+
+def guide_costs_and_collisions(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor
+                               ) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    """:func:`guide_costs` and, from the same forward kinematics, which trajectories collide: (G, N) bool,
+    ``checker.in_collision(q, self_collision=False).any(-1)`` (no gradient)."""
+    return _costs(checker, guides, q, with_collisions=True)
+
+
+def _penetration(shapes, points: torch.Tensor, reach: torch.Tensor, clearance: torch.Tensor,
+                 candidates: torch.Tensor) -> torch.Tensor:
+    """sum_{h, s, o} relu(clearance - (d_o(points) - reach))^2 per (guide, sample), evaluated only where
+    ``candidates`` holds: the broad phase guarantees every other term is 0.
+
+    points (Gk, N, H', S, 3); reach, clearance and candidates broadcast to (Gk, N, H', S).
+    """
+    shape = candidates.shape
+    index = candidates.flatten().nonzero()[:, 0]  # the few points near an obstacle
+    d = signed_distance(shapes, points.reshape(-1, 3)[index]) - reach.expand(shape).reshape(-1)[index, None]
+    depth = (clearance.expand(shape).reshape(-1)[index, None] - d).clamp_min(0).square().sum(-1)
+    per_sample = shape[2] * shape[3]
+    return points.new_zeros(shape[0] * shape[1]).index_add(0, index // per_sample, depth).view(shape[:2])
+
+
+def _costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, with_collisions: bool
+           ) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
     if q.ndim != 4 or q.shape[0] != len(guides) or q.shape[-1] != 7:
         raise ValueError(f"expected q of shape ({len(guides)}, N, H, 7) for {len(guides)} guides, got {tuple(q.shape)}")
     robot = checker.robot
+    g, n = q.shape[:2]
     centers = robot.spheres(q)  # (G, N, H, S, 3)
     radii = robot.sphere_radii
-    clearance = _per_guide([g.clearance for g in guides], q)[:, None, None, None, None]  # (G, 1, 1, 1, 1)
-    swept = torch.tensor([g.kind == "swept" for g in guides], device=q.device)
+    clearance = _per_guide([gd.clearance for gd in guides], q)[:, None, None, None]  # (G, 1, 1, 1)
+    inter = [k for k, gd in enumerate(guides) if gd.kind == "intersection"]
+    sweep = [k for k, gd in enumerate(guides) if gd.kind == "swept"]
 
     terms: dict[str, torch.Tensor] = {}
-    collision = q.new_zeros(q.shape[:2])
+    collision = q.new_zeros(g, n)
+    colliding = None
     if checker.shapes.count:
-        inter = (~swept).nonzero()[:, 0]
-        if len(inter):  # at the waypoints
-            d = signed_distance(checker.shapes, centers[inter]) - radii[:, None]  # (Gi, N, H, S, O)
-            collision = collision.index_put((inter,), (clearance[inter] - d).clamp_min(0).square().sum((-3, -2, -1)))
-        sweep = swept.nonzero()[:, 0]
-        if len(sweep):  # around segment midpoints, radius grown by half the segment
+        bound = checker.distance_bound(centers)  # (G, N, H, S) <= d(x_hs)
+        if inter:  # at the waypoints
+            candidates = bound[inter] - radii < clearance[inter]
+            collision = collision.index_put((_index(inter, q),), _penetration(
+                checker.shapes, centers[inter], radii, clearance[inter], candidates))
+        if sweep:  # around segment midpoints, radius grown by half the segment
             c = centers[sweep]
             mid = (c[:, :, 1:] + c[:, :, :-1]) / 2
             half = (c[:, :, 1:] - c[:, :, :-1]).norm(dim=-1) / 2  # (Gs, N, H-1, S)
-            ds = signed_distance(checker.shapes, mid) - (radii + half)[..., None]
-            collision = collision.index_put((sweep,), (clearance[sweep] - ds).clamp_min(0).square().sum((-3, -2, -1)))
+            # d(mid) >= min(d(x_h), d(x_h+1)) - half: d is 1-Lipschitz and mid is half away from either end.
+            ends = torch.minimum(bound[sweep][:, :, 1:], bound[sweep][:, :, :-1])
+            candidates = ends - 2 * half - radii < clearance[sweep]
+            collision = collision.index_put((_index(sweep, q),), _penetration(
+                checker.shapes, mid, radii + half, clearance[sweep], candidates))
+        if with_collisions:
+            colliding = checker.obstacle_hits(centers.detach(), bound).any(-1)
+    elif with_collisions:
+        colliding = torch.zeros((g, n), dtype=torch.bool, device=q.device)
     terms["collision"] = collision
-    margin = 0.02
-    over = (q - robot.upper + margin).clamp_min(0) + (robot.lower + margin - q).clamp_min(0)
-    terms["limits"] = over.square().sum((-2, -1)) * _per_guide([g.limit_weight for g in guides], q)[:, None]
-    i, j = checker.self_pairs
-    gap = (centers[..., i, :] - centers[..., j, :]).norm(dim=-1) - radii[i] - radii[j]
-    terms["self"] = (0.01 - gap).clamp_min(0).square().sum((-2, -1)) * _per_guide(
-        [g.self_weight for g in guides], q)[:, None]
+    over = (q - robot.upper + LIMIT_MARGIN).clamp_min(0) + (robot.lower + LIMIT_MARGIN - q).clamp_min(0)
+    terms["limits"] = over.square().sum((-2, -1)) * _per_guide([gd.limit_weight for gd in guides], q)[:, None]
+    sub = centers[:, :, ::SELF_STRIDE]
+    config, pair = checker.close_self_pairs(sub, SELF_CLEARANCE)  # (K,): every other term is 0
+    gap = checker.self_gap(sub, config, pair)  # again, now with the gradient, on the few close pairs
+    depth = q.new_zeros(g * n).index_add(0, config // sub.shape[2], (SELF_CLEARANCE - gap).clamp_min(0).square())
+    terms["self"] = depth.view(g, n) * _per_guide([gd.self_weight for gd in guides], q)[:, None]
     terms["total"] = terms["collision"] + terms["limits"] + terms["self"]
-    return terms
+    return terms, colliding
+
+
+def _index(rows: list[int], like: torch.Tensor) -> torch.Tensor:
+    return torch.tensor(rows, dtype=torch.long, device=like.device)

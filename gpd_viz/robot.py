@@ -119,6 +119,23 @@ def box_spheres(box: Box) -> tuple[list[list[float]], float]:
     return centers.tolist(), float((size / cells).norm() / 2)
 
 
+def _anchor_spheres(link: torch.Tensor, local: torch.Tensor, radii: torch.Tensor
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One anchor sphere per link, for broad phases: the one whose ball around it holding its link is smallest.
+
+    A link is rigid, so each sphere's centre stays ``reach_s = |local_s - local_anchor|`` from its anchor's
+    in every configuration, and for any 1-Lipschitz distance field sd(x_s) >= sd(x_anchor) - reach_s.
+    Returns the anchors (A,) as sphere indices, each sphere's group (S,) in 0..A-1, and reach (S,).
+    """
+    offsets = (local[:, None] - local[None]).norm(dim=-1)  # (S, S)
+    same = link[:, None] == link[None]
+    worst = (offsets + radii).masked_fill(~same, 0).amax(1)  # (S,): as anchor, the farthest sphere surface
+    links = link.unique()
+    anchors = torch.stack([torch.where(link == k, worst, torch.inf).argmin() for k in links])
+    group = (link[:, None] == link[anchors][None]).int().argmax(-1)
+    return anchors, group, offsets[torch.arange(len(link), device=link.device), anchors[group]]
+
+
 class Robot:
     """The Panda arm with a fixed finger opening, on one device and dtype.
 
@@ -152,6 +169,12 @@ class Robot:
         # Spheres grouped by link: one (3, 3) x (3, k) product per link instead of a gather.
         self._sphere_groups = [(i, self.sphere_local[self.sphere_link == i].T.contiguous())
                                for i in dict.fromkeys(link_index)]
+        # Broad phases bound a whole link by its anchor sphere: anchors (A,), sphere_group (S,), sphere_reach (S,).
+        self.anchors, self.sphere_group, self.sphere_reach = _anchor_spheres(
+            self.sphere_link, self.sphere_local, self.sphere_radii)
+        # (A,): the radius of a ball around each anchor that holds every sphere of its link.
+        self.anchor_bound = torch.zeros(len(self.anchors), **opts).scatter_reduce(
+            0, self.sphere_group, self.sphere_reach + self.sphere_radii, "amax")
         self._steps = [self._frame_step(f, opts) for f in frames]
 
     def _frame_step(self, f: _Frame, opts: dict) -> tuple:

@@ -5,7 +5,8 @@ import torch
 from conftest import SCENES
 from gpd_viz import bernstein
 from gpd_viz.collision import SphereChecker
-from gpd_viz.costs import PRESETS, Guide, guide_costs
+from gpd_viz.costs import SELF_STRIDE, PRESETS, Guide, guide_costs, guide_costs_and_collisions
+from gpd_viz.geometry import signed_distance
 from gpd_viz.robot import READY, Robot
 from gpd_viz.scene import Box, JointGoal, Scene, load_scene
 
@@ -61,3 +62,47 @@ def test_limits_and_self_terms_and_bad_shapes():
         guide_costs(checker, PRESETS["7g"], q)
     with pytest.raises(ValueError, match="kind must be"):
         Guide("x", "magic", 0.01)
+
+
+def _dense_costs(checker, guides, q):
+    """The costs without any broad phase: every sphere, pair and obstacle."""
+    robot = checker.robot
+    centers, radii = robot.spheres(q), robot.sphere_radii
+    out = []
+    for k, guide in enumerate(guides):
+        c = centers[k]
+        if guide.kind == "intersection":
+            d = checker.obstacle_distance(q[k])
+        else:
+            mid, half = (c[:, 1:] + c[:, :-1]) / 2, (c[:, 1:] - c[:, :-1]).norm(dim=-1) / 2
+            d = signed_distance(checker.shapes, mid) - (radii + half)[..., None]
+        collision = (guide.clearance - d).clamp_min(0).square().sum((-3, -2, -1))
+        gap = checker.self_distance(q[k, :, ::SELF_STRIDE])
+        out.append(collision + guide.self_weight * (0.01 - gap).clamp_min(0).square().sum((-2, -1)))
+    return torch.stack(out)
+
+
+def test_broad_phases_change_no_cost_nor_gradient():
+    """The broad phases skip only terms that are exactly 0: costs and gradients equal the dense ones."""
+    scene = load_scene(SCENES / "dresser.json")
+    robot = Robot(dtype=torch.float64)
+    checker = SphereChecker(scene, robot)
+    guides = PRESETS["7g"]
+    g = torch.Generator().manual_seed(1)
+    start, goal = torch.tensor(scene.start, dtype=torch.float64), torch.tensor(scene.goal.joints, dtype=torch.float64)
+    line = torch.stack([start + (goal - start) * t for t in torch.linspace(0, 1, 8, dtype=torch.float64)], -1)
+    alpha = (line + 0.5 * torch.randn(7, 16, 7, 8, generator=g, dtype=torch.float64)).requires_grad_(True)
+    q = (alpha @ bernstein.basis(dtype=torch.float64)).transpose(-1, -2)
+    terms, colliding = guide_costs_and_collisions(checker, guides, q)
+    fast = terms["collision"] + terms["self"]
+    dense = _dense_costs(checker, guides, q)
+    assert (dense > 0).float().mean() > 0.5 and (terms["self"] > 0).any()  # the test exercises both terms
+    assert torch.allclose(fast, dense, rtol=1e-10, atol=1e-12)
+    (grad_fast,) = torch.autograd.grad(fast.sum(), alpha, retain_graph=True)  # q is shared
+    (grad_dense,) = torch.autograd.grad(dense.sum(), alpha)
+    assert torch.allclose(grad_fast, grad_dense, rtol=1e-9, atol=1e-12)
+    with torch.no_grad():
+        hits = (checker.obstacle_distance(q) < 0).flatten(-2).any(-1).any(-1)
+        assert torch.equal(colliding, hits) and 0 < colliding.float().mean() < 1
+        dense = (checker.obstacle_distance(q) < 0).flatten(-2).any(-1) | (checker.self_distance(q) < 0).any(-1)
+        assert torch.equal(checker.in_collision(q), dense)

@@ -55,3 +55,12 @@ def test_non_finite_values_are_caught(setup):
         list(guided_steps(broken, schedule, norm, checker, PRESETS["1g"], 2, scene.start, scene.goal.joints))
     with pytest.raises(ValueError, match="at least one guide"):
         next(guided_steps(model, schedule, norm, checker, (), 2, scene.start, scene.goal.joints))
+
+
+def test_colliding_agrees_with_the_sphere_checker(setup):
+    checker = setup[1]
+    steps = run(setup, PRESETS["7g"])
+    for s in steps:  # the flags come from the cost's forward kinematics, with a broad phase
+        assert torch.equal(s.colliding, checker.in_collision(s.q, self_collision=False).any(-1))
+        with torch.no_grad():
+            assert torch.equal(s.colliding, (checker.obstacle_distance(s.q) < 0).flatten(-2).any(-1).any(-1))

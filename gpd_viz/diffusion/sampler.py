@@ -25,7 +25,7 @@ import torch
 
 from .. import bernstein
 from ..collision import SphereChecker
-from ..costs import Guide, guide_costs
+from ..costs import Guide, guide_costs_and_collisions
 from .dataset import Normalisation
 from .denoiser import TemporalUNet
 from .prior import denoise_step, fix_endpoints
@@ -73,20 +73,23 @@ def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normali
     interior = torch.ones_like(x[0, 0])
     interior[:, 0] = interior[:, -1] = 0  # the ends are fixed: no guidance there
 
+    # (T, G, 1, 1, 1): every step's guide scales, made once rather than one small tensor per step.
+    weights = torch.tensor([[gd.weight(t) for gd in guides] for t in range(schedule.steps)],
+                           device=device)[..., None, None, None]
+
     def evaluate(x_n: torch.Tensor, with_grad: bool):
         x_rad = fix_endpoints(normalisation.denormalise(x_n), start, goal).detach().requires_grad_(with_grad)
-        with torch.enable_grad():
+        with torch.set_grad_enabled(with_grad):  # unguided evaluations build no autograd graph
             q = decode(x_rad, space)
-            terms = guide_costs(checker, guides, q)
+            terms, colliding = guide_costs_and_collisions(checker, guides, q)  # one forward kinematics pass
             grad = torch.autograd.grad(terms["total"].sum(), x_rad)[0] * interior if with_grad else None
-        colliding = checker.in_collision(q.detach(), self_collision=False).any(-1)
         return x_rad.detach(), q.detach(), {k: v.detach() for k, v in terms.items()}, grad, colliding
 
     for t in reversed(range(schedule.steps)):
         x_rad, q, terms, grad, colliding = evaluate(x, guidance)
         update = None
         if guidance:
-            lam = torch.tensor([gd.weight(t) for gd in guides], device=device)[:, None, None, None]
+            lam = weights[t]
             grad_n = grad * scale  # chain rule: x_rad = scale * x_n + offset
             norm = grad_n.flatten(-2).norm(dim=-1)[..., None, None].clamp_min(1e-9)
             update = -lam * grad_n / norm  # normalised units: each guide's step has size lambda
