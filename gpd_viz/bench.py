@@ -116,3 +116,44 @@ def format_tables(records: list[Record]) -> str:
             out.append(f"\n{len(skipped)} invalid problem(s) left out: {', '.join(skipped)}")
         out.append("")
     return "\n".join(out)
+
+
+def paper_tables(records: list[Record]) -> str:
+    """The paper's two tables from benchmark records, as markdown.
+
+    Table I: success % of each planner (rows) on each problem set (columns).
+    Table II: over all sets, median time of denoising, stitching and in total (s), and the
+    median path length (rad) and jerk (rad/s^3) of the successful paths.
+    """
+    valid = [r for r in records if not (r.failure or "").startswith("invalid problem")]
+    sets = list(dict.fromkeys(r.set for r in valid))
+    planners = list(dict.fromkeys(r.planner for r in valid))
+    cell: dict[tuple[str, str], list[Record]] = defaultdict(list)
+    for r in valid:
+        cell[(r.planner, r.set)].append(r)
+    count = {s: len({r.problem for r in valid if r.set == s}) for s in sets}
+    lines = ["| planner | " + " | ".join(f"{s} (n={count[s]})" for s in sets) + " | all |",
+             "|---|" + "---|" * (len(sets) + 1)]
+    for p in planners:
+        rs = [r for s in sets for r in cell[(p, s)]]
+        shares = [f"{100 * np.mean([r.success for r in cell[(p, s)]]):.0f}" if cell[(p, s)] else "-" for s in sets]
+        lines.append(f"| {p} | " + " | ".join(shares) +
+                     f" | {100 * np.mean([r.success for r in rs]):.1f} |")
+    lines += ["", "| planner | denoise med (s) | stitch med (s) | total med (s) | total p90 (s) | length med (rad) "
+              "| jerk med (rad/s^3) |", "|---|---|---|---|---|---|---|"]
+    for p in planners:
+        rs = [r for r in valid if r.planner == p]
+        good = [r for r in rs if r.success]
+        lines.append(f"| {p} | {_stat([r.time_denoise_s for r in rs], 50)} | {_stat([r.time_stitch_s for r in rs], 50)} "
+                     f"| {_stat([r.time_total_s for r in rs], 50)} | {_stat([r.time_total_s for r in rs], 90)} "
+                     f"| {_stat([r.path_length for r in good], 50)} | "
+                     + (f"{np.median([r.jerk for r in good]):.0f} |" if good else "- |"))
+    return "\n".join(lines)
+
+
+def read_records(path) -> list[Record]:
+    """Records from a ``bench --json`` file."""
+    import json
+    from pathlib import Path
+
+    return [Record(**r) for r in json.loads(Path(path).read_text())["records"]]

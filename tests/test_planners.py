@@ -159,3 +159,18 @@ def test_bench_command_writes_records(tmp_path, capsys):
 def test_bench_bad_options(capsys, args, message):
     code = cli.main(["bench", "--problems", str(SCENES / "cubby.json"), "-q", *args])
     assert code == 2 and message in capsys.readouterr().err
+
+
+def test_paper_tables_from_records(tmp_path):
+    def rec(planner, s, problem, ok):
+        return Record(planner, s, problem, ok, 0.5, 0.1, 0.7, 2.0 if ok else None, 9.0 if ok else None,
+                      None if ok else "collides")
+    records = [rec("gpd", "a", "1", True), rec("gpd", "a", "2", False), rec("gpd", "b", "1", True),
+               rec("rrt", "a", "1", True), Record("rrt", "b", "9", False, 0, 0, 0, None, None, "invalid problem: x")]
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps({"records": [r.to_dict() for r in records]}))
+    from gpd_viz.bench import paper_tables, read_records
+    text = paper_tables(read_records(path))
+    assert "| planner | a (n=2) | b (n=1) | all |" in text
+    assert "| gpd | 50 | 100 | 66.7 |" in text and "| rrt | 100 | - | 100.0 |" in text
+    assert "| gpd | 0.500 | 0.100 | 0.700 | 0.700 | 2.000 | 9 |" in text

@@ -1,0 +1,26 @@
+"""The paper's Table I (success per problem set) and Table II (time, length, jerk) from bench records.
+
+    python -m gpd_viz bench --problems scenes/heldout ../shared/benchmarks/motionbenchmaker \
+        --planners pd,gpd,gpd-7g,gpds,pds,gs,waypoint,rrt-connect --limit 10 --json bench.json
+    python tools/paper_tables.py bench.json [more.json ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from gpd_viz.bench import paper_tables, read_records  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("records", nargs="+", help="bench --json files")
+    args = parser.parse_args()
+    print(paper_tables([r for path in args.records for r in read_records(path)]))
+
+
+if __name__ == "__main__":
+    main()
