@@ -60,15 +60,16 @@ class Guide:
 # The paper's GPD-7G: 3 intersection-volume and 4 swept-volume guides, differently
 # parameterised, run on the same batch; GPD-1G is one well-tuned guide.
 PRESETS: dict[str, tuple[Guide, ...]] = {
-    "1g": (Guide("swept-3cm", "swept", 0.03, scale=0.4),),
+    # lambda = 0.1 per step: best of 0.04 / 0.1 / 0.2 / 0.4 / 0.8 on 24 held-out problems (README, "Tuning")
+    "1g": (Guide("swept-3cm", "swept", 0.03, scale=0.1),),
     "7g": (
-        Guide("volume-1cm", "intersection", 0.01, scale=0.3),
-        Guide("volume-3cm", "intersection", 0.03, scale=0.4),
-        Guide("volume-5cm-late", "intersection", 0.05, scale=0.5, start_step=32),
-        Guide("swept-1cm", "swept", 0.01, scale=0.3),
-        Guide("swept-3cm", "swept", 0.03, scale=0.4),
-        Guide("swept-5cm", "swept", 0.05, scale=0.5),
-        Guide("swept-3cm-late", "swept", 0.03, scale=0.8, start_step=24),
+        Guide("volume-1cm", "intersection", 0.01, scale=0.075),
+        Guide("volume-3cm", "intersection", 0.03, scale=0.1),
+        Guide("volume-5cm-late", "intersection", 0.05, scale=0.125, start_step=32),
+        Guide("swept-1cm", "swept", 0.01, scale=0.075),
+        Guide("swept-3cm", "swept", 0.03, scale=0.1),
+        Guide("swept-5cm", "swept", 0.05, scale=0.125),
+        Guide("swept-3cm-late", "swept", 0.03, scale=0.2, start_step=24),
     ),
 }
 
