@@ -1,10 +1,16 @@
-"""Watch a gpd_viz scene in the browser: ``python app.py --scene scenes/dresser.json``."""
+"""Watch and debug GPD in the browser: ``python app.py --scene scenes/dresser.json``.
+
+``--record OUT.rrd --headless`` plans once, writes a Rerun recording and exits.
+"""
 
 import argparse
 import sys
 from pathlib import Path
 
-SCENES_DIR = Path(__file__).resolve().parent / "scenes"
+from gpd_viz.viz import APP_PLANNERS  # light: --help does not wait for torch and viser
+
+ROOT = Path(__file__).resolve().parent
+SCENES_DIR = ROOT / "scenes"
 
 
 def port_number(text: str) -> int:
@@ -15,19 +21,47 @@ def port_number(text: str) -> int:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description="Serve a scene (obstacles, start, goal) to a web browser with viser.")
+    parser = argparse.ArgumentParser(description="Serve a scene and the GPD planner's every diffusion step to a "
+                                                 "web browser (viser), or record a plan for Rerun.")
     parser.add_argument("--scene", type=Path, default=SCENES_DIR / "dresser.json",
                         help="scene JSON file to show first (default: %(default)s)")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="polynomial prior checkpoint (default: checkpoints/gpd_panda.pt)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="address to listen on (default: %(default)s, this machine only)")
     parser.add_argument("--port", type=port_number, default=8080, help="port to listen on (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: %(default)s)")
+    parser.add_argument("--planner", choices=APP_PLANNERS, default="gpd", help="planner (default: %(default)s)")
+    parser.add_argument("--samples", type=int, default=32, help="samples per guide (default: %(default)s)")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="diffusion steps T (default: the model's; fewer respace its schedule)")
     parser.add_argument("--scenes-dir", type=Path, default=SCENES_DIR,
                         help="folder whose *.json files the scene dropdown lists (default: %(default)s)")
-    return parser.parse_args(argv)
+    parser.add_argument("--record", type=Path, default=None, metavar="OUT.rrd",
+                        help="with --headless: plan once, write this Rerun recording and exit")
+    parser.add_argument("--headless", action="store_true", help="no server: plan once and write --record")
+    args = parser.parse_args(argv)
+    if args.headless != (args.record is not None):
+        parser.error("--headless and --record go together")
+    if args.samples < 1:
+        parser.error("--samples must be at least 1")
+    if args.steps is not None and args.steps < 1:
+        parser.error("--steps must be at least 1")
+    return args
 
 
 if __name__ == "__main__":
     args = parse_args()
-    from gpd_viz.viz.app import main  # after parsing: --help should not wait for torch and viser to import
+    # After parsing: --help should not wait for torch and viser to import.
+    from gpd_viz.planners import DEFAULT_CHECKPOINTS, Options
 
-    sys.exit(main(args.scene, host=args.host, port=args.port, scenes_dir=args.scenes_dir))
+    checkpoints = {**DEFAULT_CHECKPOINTS, **({"polynomial": args.checkpoint} if args.checkpoint else {})}
+    options = Options(samples=args.samples, seed=args.seed, checkpoints=checkpoints, steps=args.steps)
+    if args.headless:
+        from gpd_viz.viz.headless import record
+
+        sys.exit(record(args.scene, args.record, args.planner, options))
+    from gpd_viz.viz.app import main
+
+    sys.exit(main(args.scene, host=args.host, port=args.port, scenes_dir=args.scenes_dir, options=options,
+                  planner=args.planner))

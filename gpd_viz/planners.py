@@ -35,7 +35,7 @@ from .collision import ExactChecker, SphereChecker
 from .costs import PRESETS, Guide, guide_costs
 from .diffusion.checkpoint import load_checkpoint
 from .diffusion.sampler import Step, guided_steps
-from .diffusion.schedule import cosine_schedule
+from .diffusion.schedule import cosine_schedule, respaced
 from .ompl_planner import plan as ompl_plan
 from .robot import Robot
 from .scene import Scene
@@ -96,6 +96,7 @@ class Options:
     samples: int = 32  # per guide
     seed: int = 0
     scale: float = 1.0  # multiplies every guide's scale
+    steps: int | None = None  # diffusion steps; fewer than the model's T respace its schedule
     rrt_time: float = 2.0  # s, for rrt-connect
     stitch_time: float = 5.0  # s, bound on the whole stitching
     gaussian_samples: int = 1000  # for gs
@@ -133,9 +134,8 @@ def load_model(space: str, options: Options = Options()) -> Model:
     """The checkpoint for ``space`` ("polynomial" or "waypoint"), loaded once per path and device."""
     path = Path((options.checkpoints or {}).get(space, DEFAULT_CHECKPOINTS[space]))
     if not path.exists():
-        hint = "--space waypoint " if space == "waypoint" else ""
-        raise FileNotFoundError(f"{path}: no {space} checkpoint; train one with "
-                                f"`python -m gpd_viz train data/train --out {path} {hint}`")
+        command = f"python -m gpd_viz train data/train --out {path}" + (" --space waypoint" if space == "waypoint" else "")
+        raise FileNotFoundError(f"{path}: no {space} checkpoint; train one with `{command}`")
     model = _load_model(str(path), options.device)
     if model.net.config.space != space:
         raise ValueError(f"{path}: the model is for the {model.net.config.space!r} space, expected {space!r}")
@@ -161,7 +161,8 @@ def diffusion_steps(planner: Planner, context: Context, options: Options = Optio
     guides = guides if guides is not None else PRESETS[planner.preset]
     guides = tuple(dataclasses.replace(g, scale=g.scale * options.scale) for g in guides)
     generator = torch.Generator(device=options.device).manual_seed(options.seed)
-    return guided_steps(model.net, model.schedule, model.normalisation, context.spheres, guides, options.samples,
+    schedule = model.schedule if options.steps is None else respaced(model.schedule, options.steps)
+    return guided_steps(model.net, schedule, model.normalisation, context.spheres, guides, options.samples,
                         context.start, context.goal, generator, guidance=planner.guidance)
 
 

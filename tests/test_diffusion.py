@@ -304,3 +304,21 @@ def test_checkpoint_errors(tmp_path):
     torch.save([1, 2], tmp_path / "list.pt")
     with pytest.raises(ValueError, match="holds a list"):
         load_checkpoint(tmp_path / "list.pt")
+
+
+def test_respaced_schedule_keeps_alpha_bar_at_kept_steps_and_samples_in_fewer_steps():
+    from gpd_viz.diffusion.schedule import respaced
+
+    full = cosine_schedule(64)
+    short = respaced(full, 16)
+    assert short.steps == 16 and short.model_steps[0] == 0 and short.model_steps[-1] == 63
+    assert torch.allclose(short.alphas_cumprod, full.alphas_cumprod[short.model_steps])
+    assert respaced(full, 64) is full
+    with pytest.raises(ValueError, match="within 1..64"):
+        respaced(full, 65)
+    model = TemporalUNet(ModelConfig(T=64)).eval()
+    seen = []
+    model.register_forward_hook(lambda m, args, out: seen.append(int(args[1][0])))
+    norm = Normalisation(-torch.ones(7), torch.ones(7))
+    x = sample_prior(model, short, norm, 3, torch.zeros(7), torch.ones(7) * 0.5, torch.Generator().manual_seed(0))
+    assert seen == short.model_steps.flip(0).tolist() and torch.isfinite(x).all()

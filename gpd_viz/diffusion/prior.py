@@ -41,7 +41,7 @@ def denoise_step(model: TemporalUNet, schedule: Schedule, x_t: torch.Tensor, t: 
                  clip_x0: bool = True) -> torch.Tensor:
     """One reverse step x_t -> x_{t-1} for normalised x_t (..., C, L); guidance is added to the mean."""
     flat = x_t.reshape(-1, *x_t.shape[-2:])  # (B, C, L): the model takes one batch dim
-    steps = torch.full((flat.shape[0],), t, dtype=torch.long, device=x_t.device)
+    steps = schedule.model_steps[t].to(x_t.device).expand(flat.shape[0])  # the trained index (respacing)
     eps = model(flat, steps).reshape(x_t.shape)
     x0 = schedule.predict_x0(x_t, t, eps)
     if clip_x0:
@@ -68,8 +68,9 @@ def prior_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normalis
                 generator: torch.Generator | None = None) -> Iterator[PriorStep]:
     """Yield the T steps of unguided sampling of n trajectories from start to goal (radians, (7,) or (n, 7))."""
     config = model.config
-    if schedule.steps != config.T:
-        raise ValueError(f"the schedule has {schedule.steps} steps but the model was trained with T = {config.T}")
+    if int(schedule.model_steps[-1]) != config.T - 1:  # a respaced schedule also ends at T - 1
+        raise ValueError(f"the schedule has {schedule.steps} steps but the model was trained with T = {config.T} "
+                         f"(sample in fewer steps with schedule.respaced)")
     device = next(model.parameters()).device
     start = torch.as_tensor(start, dtype=torch.float32, device=device)
     goal = torch.as_tensor(goal, dtype=torch.float32, device=device)

@@ -74,7 +74,8 @@ def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normali
     interior[:, 0] = interior[:, -1] = 0  # the ends are fixed: no guidance there
 
     # (T, G, 1, 1, 1): every step's guide scales, made once rather than one small tensor per step.
-    weights = torch.tensor([[gd.weight(t) for gd in guides] for t in range(schedule.steps)],
+    # Guides' start steps are trained timesteps, also under a respaced schedule.
+    weights = torch.tensor([[gd.weight(int(t)) for gd in guides] for t in schedule.model_steps.tolist()],
                            device=device)[..., None, None, None]
 
     def evaluate(x_n: torch.Tensor, with_grad: bool):

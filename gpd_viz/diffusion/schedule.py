@@ -16,6 +16,11 @@ The reverse step uses the true posterior q(x_{t-1} | x_t, x_0) = N(mean, var) wi
 var is 0 at t = 0, so its log is clipped at log(1e-20) as in Diffuser; the sampler
 adds no noise at t = 0 anyway.
 
+Respacing (Nichol & Dhariwal 2021, section 4): sampling with K < T steps keeps the
+alpha_bar of K of the trained timesteps tau_0 < ... < tau_{K-1} and recomputes
+beta_k = 1 - alpha_bar(tau_k) / alpha_bar(tau_{k-1}); the network is still called with
+the trained index tau_k (``model_steps``), so the same model samples in fewer steps.
+
 Coefficients are computed in float64 and stored as float32 tensors of shape (T,).
 Every function here is pure and batched: ``t`` is an int or an integer tensor whose
 shape is the leading shape of ``x`` (e.g. (B,) for x (B, C, L)).
@@ -47,6 +52,7 @@ class Schedule:
     posterior_mean_coef_xt: torch.Tensor  # ct_t
     posterior_variance: torch.Tensor
     posterior_log_variance_clipped: torch.Tensor
+    model_steps: torch.Tensor  # (T,) long: the trained timestep each step calls the network with
 
     @property
     def steps(self) -> int:
@@ -85,7 +91,20 @@ def cosine_schedule(steps: int = DEFAULT_STEPS, s: float = 0.008,
     return from_betas(betas, device)
 
 
-def from_betas(betas: torch.Tensor, device: torch.device | str | None = None) -> Schedule:
+def respaced(schedule: Schedule, steps: int) -> Schedule:
+    """The schedule sampled at ``steps`` of its trained timesteps, evenly spread, first and last kept."""
+    if not 1 <= steps <= schedule.steps:
+        raise ValueError(f"diffusion steps must be within 1..{schedule.steps}, got {steps}")
+    if steps == schedule.steps:
+        return schedule
+    keep = torch.linspace(0, schedule.steps - 1, steps, dtype=torch.float64).round().long()
+    abar = schedule.alphas_cumprod.to(torch.float64).cpu()[keep]
+    betas = 1 - abar / torch.cat([abar.new_ones(1), abar[:-1]])
+    return from_betas(betas, schedule.betas.device, schedule.model_steps.cpu()[keep])
+
+
+def from_betas(betas: torch.Tensor, device: torch.device | str | None = None,
+               model_steps: torch.Tensor | None = None) -> Schedule:
     """Derive every coefficient from betas (T,), in float64, returned as float32."""
     betas = betas.to(torch.float64)
     alphas = 1 - betas
@@ -105,7 +124,9 @@ def from_betas(betas: torch.Tensor, device: torch.device | str | None = None) ->
         posterior_variance=var,
         posterior_log_variance_clipped=var.clamp_min(1e-20).log(),  # var[0] = 0
     )
-    return Schedule(**{name: v.to(dtype=torch.float32, device=device) for name, v in values.items()})
+    steps = torch.arange(len(betas)) if model_steps is None else model_steps.long()
+    return Schedule(**{name: v.to(dtype=torch.float32, device=device) for name, v in values.items()},
+                    model_steps=steps.to(device))
 
 
 def _at(coef: torch.Tensor, t: torch.Tensor | int, x: torch.Tensor) -> torch.Tensor:

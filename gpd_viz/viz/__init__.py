@@ -3,3 +3,5 @@
 ``scene_view`` turns a :class:`gpd_viz.scene.Scene` into viser scene nodes and a camera
 view; ``app`` is the server, its GUI panel and the command line.
 """
+
+APP_PLANNERS = ("gpd", "gpd-7g", "pd", "waypoint")  # the diffusion planners, whose steps the app shows

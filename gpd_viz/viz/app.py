@@ -1,8 +1,9 @@
-"""The viser server: the scene view, a panel to pick a scene and read about it, start-up checks.
+"""The viser server: the scene view, a panel to pick a scene and read about it, the run panel, start-up checks.
 
-Start-up problems (bad scene file, port taken) end the program with one line on stderr
-and exit status 2. Once serving, a bad scene picked in the panel is reported there and
-the previous scene stays on screen.
+Start-up problems (bad scene file, bad checkpoint, port taken) end the program with one
+line on stderr and exit status 2. Once serving, a bad scene picked in the panel is
+reported there and the previous scene stays on screen; a scene that cannot be planned
+(invalid start, unreachable goal) is shown with the reason, in the panel and on stderr.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from ..planners import Options, load_model
 from ..scene import JointGoal, Scene, SceneError, load_scene
+from .run_panel import RunPanel
 from .scene_view import PreparedScene, SceneView, frame_camera, prepare
 
 EXIT_USAGE = 2
@@ -90,7 +93,8 @@ def error_markdown(error: SceneError, label: str, showing: Scene) -> str:
 class App:
     """The GUI panel and the drawn scene of one server."""
 
-    def __init__(self, server: viser.ViserServer, choices: dict[str, Path], label: str, prepared: PreparedScene):
+    def __init__(self, server: viser.ViserServer, choices: dict[str, Path], label: str, prepared: PreparedScene,
+                 options: Options = Options(), steps: int = 64, planner: str = "gpd"):
         self._server = server
         self._choices = choices
         # Dropdown and camera callbacks run on viser's thread pool: one change at a time.
@@ -104,6 +108,8 @@ class App:
         self._dropdown = server.gui.add_dropdown("Scene", tuple(choices), initial_value=label)
         self._status = server.gui.add_markdown("")
         self._show(prepared, label)
+        self.run_panel = RunPanel(server, self._view, prepared, options, steps, planner)
+        self._add_problem(label)
         self._dropdown.on_update(lambda event: self.select(event.target.value))
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(lambda client: self._framed.pop(client.client_id, None))
@@ -118,8 +124,15 @@ class App:
                 self._status.content = error_markdown(e, label, self._prepared.scene)
                 return
             self._show(prepared, label)
+            self.run_panel.set_scene(prepared)
+            self._add_problem(label)
             for client in self._server.get_clients().values():
                 self._frame(client)
+
+    def _add_problem(self, label: str) -> None:
+        problem = self.run_panel.problem
+        if problem is not None:
+            self._status.content = f"{status_markdown(self._prepared, label)}  \n**Cannot plan:** {problem}"
 
     def _show(self, prepared: PreparedScene, label: str) -> None:
         self._prepared = prepared
@@ -151,11 +164,21 @@ class App:
                                           client.camera.position.copy())
 
 
-def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir: Path = Path("scenes")) -> int:
+def model_steps(options: Options) -> int:
+    """The polynomial model's T; raises StartupError for a missing or wrong checkpoint."""
+    try:
+        return load_model("polynomial", options).net.config.T
+    except (OSError, ValueError, KeyError, RuntimeError) as e:  # torch.load raises any of these for a bad file
+        raise StartupError(f"checkpoint: {e}") from None
+
+
+def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir: Path = Path("scenes"),
+         options: Options = Options(), planner: str = "gpd") -> int:
     """Serve the scene until interrupted; returns the exit status."""
     try:
         prepared = prepare(load_scene(scene_path))
         check_port_free(host, port)
+        steps = model_steps(options)
     except (SceneError, StartupError) as e:
         return _fail(e)
     server = viser.ViserServer(host=host, port=port, label="gpd_viz")
@@ -163,7 +186,7 @@ def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir
         server.stop()
         return _fail(_port_in_use(host, port))
     choices, label = scene_choices(scenes_dir, scene_path)
-    App(server, choices, label, prepared)
+    App(server, choices, label, prepared, options, steps, planner)
     print(f"gpd_viz: showing {prepared.scene.name} at http://{host}:{port}", flush=True)
     try:
         while True:

@@ -25,11 +25,12 @@ from viser.extras import ViserUrdf
 
 from ..collision import SphereChecker
 from ..robot import ARM_JOINTS, IKError, Robot, panda_urdf_path
-from ..scene import Box, Cylinder, JointGoal, Obstacle, PoseGoal, Scene, SceneError, Sphere
+from ..scene import Attached, Box, Cylinder, JointGoal, Obstacle, PoseGoal, Scene, SceneError, Sphere
 
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 OBSTACLE_COLORS = {Box: (196, 168, 132), Cylinder: (150, 160, 176), Sphere: (206, 128, 112)}
 GHOST_COLOR = (70, 200, 120)
+HELD_COLOR = (90, 140, 220)  # boxes held in the hand
 GHOST_OPACITY = 0.35
 # Link origins sit inside the links; pad them so the outline covers the meshes too
 # (the hand and fingers reach about 0.1 m past the last origin).
@@ -77,6 +78,7 @@ class PreparedScene:
     goal_joints: np.ndarray | None  # (7,); None when IK found no solution for a pose goal
     goal_problem: str | None  # why goal_joints is None
     outline: np.ndarray  # (N, 3) points whose convex hull holds the robot (at start and goal), goal and obstacles
+    held: tuple[tuple[Box, np.ndarray, bool], ...] = ()  # held boxes: world pose (4, 4) at start / at goal (True)
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -100,7 +102,17 @@ def prepare(scene: Scene) -> PreparedScene:
                 for o in scene.obstacles]
     if isinstance(scene.goal, PoseGoal):  # its axes are drawn even when IK finds no arm to reach them
         corners.append(_box_corners(np.asarray(scene.goal.position), np.eye(3), np.full(3, LINK_MARGIN)))
-    return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners))
+    held = tuple((a.box, _held_pose(robot, a, q), k == 1) for k, q in enumerate(configurations)
+                 for a in scene.robot.attached)
+    return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners), held)
+
+
+def _held_pose(robot: Robot, attached: Attached, q: np.ndarray) -> np.ndarray:
+    """World pose (4, 4) of a held box at configuration q: its link's pose times its pose on the link."""
+    local = np.eye(4)
+    local[:3, :3] = _rotation(attached.box.quaternion_xyzw)
+    local[:3, 3] = attached.box.position
+    return robot.link_pose(torch.tensor(q), attached.link).numpy() @ local
 
 
 def _goal_joints(robot: Robot, scene: Scene) -> tuple[np.ndarray | None, str | None]:
@@ -196,6 +208,11 @@ class SceneView:
         self._add_ground(f"{root}/ground", prepared)
         for index, obstacle in enumerate(prepared.scene.obstacles):
             self._add_obstacle(f"{root}/obstacles/{index}", obstacle)
+        for index, (box, pose, at_goal) in enumerate(prepared.held):
+            color = (*GHOST_COLOR, GHOST_OPACITY) if at_goal else (*HELD_COLOR, 1.0)
+            self._server.scene.add_box(f"{root}/held/{index}", color=color[:3], opacity=color[3],
+                                       dimensions=box.size, position=pose[:3, 3],
+                                       wxyz=vtf.SO3.from_matrix(pose[:3, :3]).wxyz)
         goal = prepared.scene.goal
         if isinstance(goal, PoseGoal):
             self._server.scene.add_frame(f"{root}/goal_pose", axes_length=0.12, axes_radius=0.006,

@@ -1,0 +1,124 @@
+"""What the app keeps of a run: one :class:`StepFrame` of drawing data per diffusion step.
+
+The planner's :class:`~gpd_viz.diffusion.sampler.Step` holds joint-space tensors; the
+views need workspace points. :func:`frame_from_step` turns one into the other with one
+batched forward-kinematics call, once, when the step arrives. Scrubbing then only
+sends arrays that already exist, and the Rerun recorder logs the same frames.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..costs import Guide
+from ..diffusion.sampler import Step, decode
+from ..planners import Context, selection_cost
+
+HAND = "panda_hand"
+# Gradient arrows start at these waypoints of each decoded trajectory: the ends are fixed
+# (no update there), and ten arrows per sample keep 7 guides x 32 samples readable.
+ARROW_WAYPOINTS = np.linspace(4, 45, 10).round().astype(int)
+
+
+@dataclass(frozen=True)
+class StepFrame:
+    """Workspace drawing data of one diffusion step, G guides x N samples."""
+
+    t: int
+    control: np.ndarray  # (G, N, L, 3) hand positions of the control configurations
+    paths: np.ndarray  # (G, N, H, 3) hand positions along the decoded trajectories
+    arrow_from: np.ndarray  # (G, N, A, 3) hand at ARROW_WAYPOINTS of the trajectory
+    arrow_to: np.ndarray  # (G, N, A, 3) the same once the guide's update is applied
+    cost: np.ndarray  # (G, N) each guide's cost of its own samples
+    colliding: np.ndarray  # (G, N) bool, sphere model
+    best: tuple[int, int]  # (guide, sample) of the lowest selection cost
+    best_q: np.ndarray  # (H, 7) that trajectory in joint space
+
+    @property
+    def cost_min(self) -> np.ndarray:
+        return self.cost.min(axis=1)
+
+    @property
+    def cost_mean(self) -> np.ndarray:
+        return self.cost.mean(axis=1)
+
+
+def hand_positions(context: Context, q: torch.Tensor) -> np.ndarray:
+    """(..., 7) joint batches -> (..., 3) hand positions, in one FK call."""
+    with torch.no_grad():
+        pose = context.robot.link_pose(q.to(context.robot.dtype), HAND)
+    return pose[..., :3, 3].cpu().numpy()
+
+
+def frame_from_step(context: Context, step: Step) -> StepFrame:
+    g, n, _, length = step.x.shape
+    space = "polynomial" if length < step.q.shape[2] else "waypoint"
+    moved = decode(step.x + step.update, space)[:, :, ARROW_WAYPOINTS]  # (G, N, A, 7)
+    # One FK call for control configurations, trajectories and moved waypoints.
+    joints = torch.cat([step.x.transpose(-1, -2), step.q, moved], dim=2)
+    hands = hand_positions(context, joints)
+    control, paths, arrow_to = np.split(hands, [length, length + step.q.shape[2]], axis=2)
+    ranking = selection_cost(context, step.q.flatten(0, 1))
+    flat = int(ranking.argmin())
+    best = (flat // n, flat % n)
+    return StepFrame(step.t, control, paths, paths[:, :, ARROW_WAYPOINTS], arrow_to, step.cost.cpu().numpy(),
+                     step.colliding.cpu().numpy(), best, step.q[best].double().cpu().numpy())
+
+
+class RunHistory:
+    """The steps of one run as they arrive: raw steps (for stitching) and frames (for drawing).
+
+    The planner thread appends while GUI callbacks read, so access goes through a lock.
+    """
+
+    def __init__(self, planner: str, guides: tuple[Guide, ...], samples: int, seed: int):
+        self.planner, self.guides, self.samples, self.seed = planner, guides, samples, seed
+        self._lock = threading.Lock()
+        self._steps: list[Step] = []
+        self._frames: list[StepFrame] = []
+
+    def append(self, step: Step, frame: StepFrame) -> None:
+        with self._lock:
+            self._steps.append(step)
+            self._frames.append(frame)
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._frames)
+
+    @property
+    def frames(self) -> list[StepFrame]:
+        with self._lock:
+            return list(self._frames)
+
+    @property
+    def steps(self) -> list[Step]:
+        with self._lock:
+            return list(self._steps)
+
+    def frame_at(self, t: int) -> StepFrame | None:
+        """The frame of diffusion step t, or the newest one if t has not been computed yet."""
+        with self._lock:
+            if not self._frames:
+                return None
+            newest = self._frames[-1]
+            # Steps arrive T, T-1, ..., 0: index by distance from the first.
+            index = self._frames[0].t - t
+            return self._frames[index] if 0 <= index < len(self._frames) else newest
+
+    @property
+    def finished(self) -> bool:
+        with self._lock:
+            return bool(self._frames) and self._frames[-1].t == 0
+
+    def cost_series(self) -> tuple[np.ndarray, np.ndarray]:
+        """Steps (K,) and each guide's minimum cost per step (G, K), for the live plot."""
+        with self._lock:
+            frames = list(self._frames)
+        steps = np.array([f.t for f in frames], dtype=float)
+        costs = np.stack([f.cost_min for f in frames], axis=1) if frames else np.zeros((len(self.guides), 0))
+        return steps, costs

@@ -1,0 +1,172 @@
+"""The Rerun sink: the same frames the browser draws, logged to an ``.rrd`` file.
+
+Timelines: ``diffusion_step`` (T .. 0, one entry per :class:`StepFrame`), ``waypoint``
+(the robot moving along the chosen path) and ``stitch_event`` (the stitching records
+in order). Entity paths are listed in the README ("Rerun recordings").
+
+The robot is Rerun's own URDF support (``log_file_from_path`` + ``UrdfTree`` joint
+transforms). pybullet_data's panda.urdf names its meshes ``package://meshes/...``,
+which Rerun's loader cannot resolve (it warns and drops them), so the recorder logs a
+copy of the URDF with the mesh paths made absolute.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.urdf as rru
+import torch
+
+from ..costs import Guide
+from ..planners import Context
+from ..robot import ARM_JOINTS
+from ..scene import Box, Cylinder, PoseGoal, Scene
+from .history import StepFrame, hand_positions
+from .run_view import BEST_COLOR, FINAL_COLOR, STITCH_COLOR, WINDOW_COLOR, cost_colors, guide_color
+from .scene_view import FINGER_JOINTS, OBSTACLE_COLORS
+
+APPLICATION_ID = "gpd_viz"
+ROBOT = "world/robot"
+ROBOT_JOINTS = "world/robot_joints"  # the joint transforms (frame to frame, by link name)
+
+
+def resolved_urdf(urdf: Path, folder: Path) -> Path:
+    """A copy of ``urdf`` in ``folder`` whose ``package://`` mesh names are absolute paths."""
+    text = urdf.read_text()
+    base = urdf.resolve().parent
+    # pybullet_data's package:// names are relative to the URDF's own folder.
+    text = re.sub(r'filename="package://([^"]+)"', lambda m: f'filename="{base / m.group(1)}"', text)
+    copy = folder / urdf.name
+    copy.write_text(text)
+    return copy
+
+
+def entity_name(text: str) -> str:
+    """A guide or obstacle name as one entity path part."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", text)
+
+
+class Recorder:
+    """Writes one scene's recording to ``path``; call the ``log_*`` methods, then :meth:`close`."""
+
+    def __init__(self, path: Path, context: Context, guides: tuple[Guide, ...]):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._context, self._guides = context, guides
+        self._rec = rr.RecordingStream(APPLICATION_ID)
+        self._rec.save(self.path)
+        self._tmp = tempfile.TemporaryDirectory(prefix="gpd_viz_urdf_")
+        self._log_world(context.scene)
+
+    # ------------------------------------------------------------------ static world
+
+    def _log_world(self, scene: Scene) -> None:
+        rec = self._rec
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for index, obstacle in enumerate(scene.obstacles):
+            path = f"world/obstacles/{index}_{entity_name(obstacle.name)}"
+            pose = dict(centers=[obstacle.position], quaternions=[rr.Quaternion(xyzw=obstacle.quaternion_xyzw)],
+                        colors=[OBSTACLE_COLORS[type(obstacle)]], fill_mode="solid")
+            if isinstance(obstacle, Box):
+                rec.log(path, rr.Boxes3D(half_sizes=[np.asarray(obstacle.size) / 2], **pose), static=True)
+            elif isinstance(obstacle, Cylinder):  # centred, axis along local z, as in the scene
+                rec.log(path, rr.Cylinders3D(lengths=[obstacle.height], radii=[obstacle.radius], **pose),
+                        static=True)
+            else:
+                rec.log(path, rr.Ellipsoids3D(half_sizes=[[obstacle.radius] * 3], **pose), static=True)
+        urdf = resolved_urdf(Path(self._context.robot.urdf), Path(self._tmp.name))
+        rec.log_file_from_path(urdf, entity_path_prefix=ROBOT, static=True)
+        self._urdf = rru.UrdfTree.from_file_path(urdf, entity_path_prefix=ROBOT)
+        goal = hand_positions(self._context, torch.as_tensor(self._context.goal))
+        if isinstance(scene.goal, PoseGoal):
+            goal = np.asarray(scene.goal.position)
+        rec.log("world/goal", rr.Points3D([goal], radii=[0.02], colors=[FINAL_COLOR], labels=["goal"]), static=True)
+        rec.set_time("diffusion_step", sequence=0)
+        self._log_robot(self._context.start[None])  # the arm at the start while the samples are denoised
+
+    def _log_robot(self, path: np.ndarray, timeline: str | None = None) -> None:
+        """The arm's joint transforms: (K, 7) configurations, as columns on ``timeline`` (or at the current time)."""
+        opening = self._context.scene.robot.finger_opening
+        values = {name: path[:, i] for i, name in enumerate(ARM_JOINTS)}
+        values.update({name: np.full(len(path), opening) for name in FINGER_JOINTS})
+        for name, joint_values in values.items():
+            joint = self._urdf.get_joint_by_name(name)
+            if timeline is None:
+                self._rec.log(ROBOT_JOINTS, joint.compute_transform(float(joint_values[0])))
+            else:
+                self._rec.send_columns(ROBOT_JOINTS, indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(path)))],
+                                       columns=joint.compute_transform_columns(joint_values.tolist()))
+
+    # ------------------------------------------------------------------ per step
+
+    def log_step(self, frame: StepFrame) -> None:
+        rec = self._rec
+        rec.set_time("diffusion_step", sequence=frame.t)
+        g, n, _, _ = frame.control.shape
+        for i, guide in enumerate(self._guides[:g]):
+            name = entity_name(guide.name)
+            rec.log(f"world/diffusion/control_points/{name}",
+                    rr.LineStrips3D(frame.control[i], colors=[guide_color(i)] * n, radii=[0.002] * n))
+            start = frame.arrow_from[i].reshape(-1, 3)
+            rec.log(f"world/diffusion/gradients/{name}",
+                    rr.Arrows3D(origins=start, vectors=frame.arrow_to[i].reshape(-1, 3) - start,
+                                colors=[guide_color(i)] * len(start)))
+            rec.log(f"costs/{name}/min", rr.Scalars(float(frame.cost_min[i])))
+            rec.log(f"costs/{name}/mean", rr.Scalars(float(frame.cost_mean[i])))
+        colours = cost_colors(frame.cost, 1)[:, 0]  # one colour per sample
+        rec.log("world/diffusion/trajectories", rr.LineStrips3D(frame.paths.reshape(g * n, -1, 3), colors=colours,
+                                                                radii=[0.003] * (g * n)))
+        rec.log("world/diffusion/best", rr.LineStrips3D([frame.paths[frame.best]], colors=[BEST_COLOR], radii=[0.008]))
+        rec.log("costs/colliding", rr.Scalars(float(frame.colliding.sum())))
+
+    # ------------------------------------------------------------------ stitching and the plan
+
+    def log_stitching(self, trace) -> None:
+        """A finished :class:`~gpd_viz.viz.stitch_trace.StitchTrace`: windows, stitches, final path, events."""
+        rec = self._rec
+        rec.reset_time()
+        if trace.windows:
+            rec.log("world/stitch/colliding_windows",
+                    rr.LineStrips3D(trace.windows, colors=[WINDOW_COLOR] * len(trace.windows), radii=[0.01]),
+                    static=True)
+        rec.log("world/stitch/segments", rr.LineStrips3D(trace.stitches, colors=[STITCH_COLOR] * len(trace.stitches),
+                                                         radii=[0.008]), static=True)
+        if trace.final_hands is not None:
+            rec.log("world/stitch/final", rr.LineStrips3D([trace.final_hands], colors=[FINAL_COLOR], radii=[0.008]),
+                    static=True)
+        for index, event in enumerate(trace.events):
+            rec.set_time("stitch_event", sequence=index)
+            rec.log("stitch/events", rr.TextLog(event.text))
+        rec.reset_time()
+
+    def log_plan(self, path: np.ndarray) -> None:
+        """The chosen path (K, 7): the robot along the ``waypoint`` timeline, and its hand path."""
+        self._rec.reset_time()
+        hands = hand_positions(self._context, torch.as_tensor(path))
+        self._rec.log("world/plan", rr.LineStrips3D([hands], colors=[FINAL_COLOR], radii=[0.005]), static=True)
+        self._log_robot(path, "waypoint")
+
+    def close(self) -> None:
+        self._rec.flush()
+        self._rec.disconnect()
+        self._tmp.cleanup()
+
+
+def write_recording(path: Path, context: Context, guides: tuple[Guide, ...], frames: list[StepFrame],
+                    trace=None) -> Path:
+    """A recording of a kept run (and its stitching, if any) — the app's Save button."""
+    recorder = Recorder(path, context, guides)
+    try:
+        for frame in frames:
+            recorder.log_step(frame)
+        if trace is not None and trace.result is not None:
+            recorder.log_stitching(trace)
+        plan = trace.final if trace is not None and trace.final is not None else frames[-1].best_q
+        recorder.log_plan(plan)
+    finally:
+        recorder.close()
+    return recorder.path

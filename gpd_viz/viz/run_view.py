@@ -1,0 +1,162 @@
+"""A run drawn in viser: one diffusion step's samples, gradients and best trajectory, and the stitching.
+
+Every run gets fresh scene nodes (see :class:`~gpd_viz.viz.scene_view.SceneView` for
+why names are not reused); within a run, showing another step only assigns new
+arrays to the existing nodes, so a scrub is one small update per node.
+
+Colours: samples run from blue (lowest cost at this step) to orange (highest); the
+best sample (lowest selection cost) is thick and black; each guide has its own
+colour for its control polygons and gradient arrows. Stitching: colliding windows
+red, RRT-Connect stitches yellow, the final path green.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+import yourdfpy
+from viser.extras import ViserUrdf
+
+from .history import StepFrame
+from .scene_view import urdf_configuration
+from .stitch_trace import StitchTrace
+
+GUIDE_COLORS = ((230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
+                (240, 50, 230))
+GUIDE_COLOR_NAMES = ("red", "green", "blue", "orange", "purple", "cyan", "magenta")
+LOW_COST, HIGH_COST = np.array([40, 150, 255]), np.array([255, 140, 0])
+BEST_COLOR = (15, 15, 15)
+WINDOW_COLOR, STITCH_COLOR, FINAL_COLOR = (230, 30, 30), (255, 200, 0), (30, 190, 60)
+WAYPOINT_GHOST = (40, 110, 230, 0.45)
+EMPTY = np.zeros((1, 2, 3), dtype=np.float32)  # viser wants at least one segment; hidden nodes hold this
+
+
+def guide_color(index: int) -> tuple[int, int, int]:
+    return GUIDE_COLORS[index % len(GUIDE_COLORS)]
+
+
+def polylines(points: np.ndarray) -> np.ndarray:
+    """(..., K, 3) polylines -> (M, 2, 3) segments, all of them in one array."""
+    segments = np.stack([points[..., :-1, :], points[..., 1:, :]], axis=-2)
+    return segments.reshape(-1, 2, 3).astype(np.float32)
+
+
+def cost_colors(cost: np.ndarray, segments_each: int) -> np.ndarray:
+    """(G, N) costs -> (G * N * segments_each, 2, 3) colours, blue (low) to orange (high) on a log scale."""
+    level = np.log1p(np.maximum(cost, 0)).ravel()
+    span = level.max() - level.min()
+    share = (level - level.min()) / span if span > 0 else np.zeros_like(level)
+    rgb = (LOW_COST + share[:, None] * (HIGH_COST - LOW_COST)).astype(np.uint8)
+    return np.broadcast_to(rgb[:, None, None, :], (len(rgb), segments_each, 2, 3)).reshape(-1, 2, 3)
+
+
+class RunView:
+    """The nodes of one run in the 3D view, plus the waypoint ghost robot shared by all runs."""
+
+    def __init__(self, server: viser.ViserServer, urdf: yourdfpy.URDF, finger_opening: float):
+        self._server = server
+        self._runs = 0
+        self._root: viser.FrameHandle | None = None
+        self._urdf, self._opening = urdf, finger_opening
+        # The ghost's meshes are sent once per server, not once per run.
+        self._ghost_root = server.scene.add_frame("/waypoint_robot", show_axes=False, visible=False)
+        self._ghost = ViserUrdf(server, urdf, root_node_name=self._ghost_root.name,
+                                mesh_color_override=WAYPOINT_GHOST)
+
+    def set_robot(self, urdf: yourdfpy.URDF, finger_opening: float) -> None:
+        """A scene with another URDF: rebuild the ghost from it."""
+        if urdf is not self._urdf:
+            self._ghost_root.remove()
+            self._ghost_root = self._server.scene.add_frame(f"/waypoint_robot_{self._runs}", show_axes=False,
+                                                            visible=False)
+            self._ghost = ViserUrdf(self._server, urdf, root_node_name=self._ghost_root.name,
+                                    mesh_color_override=WAYPOINT_GHOST)
+            self._urdf = urdf
+        self._opening = finger_opening
+
+    def clear(self) -> None:
+        if self._root is not None:
+            self._root.remove()
+            self._root = None
+        self._ghost_root.visible = False
+
+    def new_run(self, guides: int) -> None:
+        """Fresh nodes for a run of ``guides`` guides."""
+        self.clear()
+        self._runs += 1
+        scene = self._server.scene
+        self._root = scene.add_frame(f"/run_{self._runs}", show_axes=False)
+        root = self._root.name
+        self._control = scene.add_line_segments(f"{root}/control_polygons", EMPTY, (0, 0, 0), thickness=1.5,
+                                                thickness_units="screen")
+        self._control_points = scene.add_point_cloud(f"{root}/control_points", EMPTY[0], (0, 0, 0),
+                                                     point_size=0.012, point_shape="circle")
+        self._paths = scene.add_line_segments(f"{root}/trajectories", EMPTY, (0, 0, 0), thickness=2.0,
+                                              thickness_units="screen")
+        self._best = scene.add_line_segments(f"{root}/best", EMPTY, BEST_COLOR, thickness=5.0,
+                                             thickness_units="screen")
+        self._arrows = [scene.add_line_segments(f"{root}/gradients/{g}", EMPTY, guide_color(g), thickness=2.5,
+                                                thickness_units="screen") for g in range(guides)]
+        self._tips = [scene.add_point_cloud(f"{root}/gradients/{g}_tips", EMPTY[0], guide_color(g),
+                                            point_size=0.01, point_shape="diamond") for g in range(guides)]
+        self._stitch_root = scene.add_frame(f"{root}/stitching", show_axes=False, visible=False)
+        stitch = self._stitch_root.name
+        self._windows = scene.add_line_segments(f"{stitch}/colliding_windows", EMPTY, WINDOW_COLOR, thickness=8.0,
+                                                thickness_units="screen")
+        self._stitches = scene.add_line_segments(f"{stitch}/stitches", EMPTY, STITCH_COLOR, thickness=6.0,
+                                                 thickness_units="screen")
+        self._final = scene.add_line_segments(f"{stitch}/final", EMPTY, FINAL_COLOR, thickness=6.0,
+                                              thickness_units="screen")
+        self._marker = scene.add_icosphere(f"{stitch}/event", radius=0.025, color=WINDOW_COLOR, visible=False)
+
+    def show_step(self, frame: StepFrame, waypoint: int, arrows_on: list[bool], arrow_scale: float,
+                  samples_on: bool) -> None:
+        """Draw one step; the ghost robot stands at ``waypoint`` of the best trajectory."""
+        if self._root is None:
+            return
+        g, n, length, _ = frame.control.shape
+        guide_rgb = np.array([guide_color(i) for i in range(g)], dtype=np.uint8)
+        with self._server.atomic():
+            self._control.visible = self._control_points.visible = self._paths.visible = samples_on
+            if samples_on:
+                self._control.points = polylines(frame.control)
+                self._control.colors = np.repeat(guide_rgb, n * (length - 1), axis=0)[:, None].repeat(2, axis=1)
+                self._control_points.points = frame.control.reshape(-1, 3).astype(np.float32)
+                self._control_points.colors = np.repeat(guide_rgb, n * length, axis=0)
+                self._paths.points = polylines(frame.paths)
+                self._paths.colors = cost_colors(frame.cost, frame.paths.shape[2] - 1)
+            self._best.points = polylines(frame.paths[frame.best])
+            for i, (arrows, tips) in enumerate(zip(self._arrows, self._tips)):
+                on = i < len(arrows_on) and arrows_on[i]
+                arrows.visible = tips.visible = on
+                if on:
+                    start = frame.arrow_from[i].reshape(-1, 3)
+                    end = start + arrow_scale * (frame.arrow_to[i].reshape(-1, 3) - start)
+                    arrows.points = np.stack([start, end], axis=1).astype(np.float32)
+                    tips.points = end.astype(np.float32)
+            self.show_ghost(frame.best_q[waypoint])
+        self._server.flush()
+
+    def show_ghost(self, joints: np.ndarray) -> None:
+        self._ghost.update_cfg(urdf_configuration(self._urdf, joints, self._opening))
+        self._ghost_root.visible = True
+
+    def show_stitching(self, trace: StitchTrace, event: int | None) -> None:
+        """Colliding windows, stitches and (once done) the final path; the marker at ``event``."""
+        if self._root is None:
+            return
+        with self._server.atomic():
+            self._stitch_root.visible = True
+            self._windows.points = np.stack(trace.windows).astype(np.float32) if trace.windows else EMPTY
+            self._windows.visible = bool(trace.windows)
+            self._stitches.points = (np.concatenate([polylines(s) for s in trace.stitches]) if trace.stitches
+                                     else EMPTY)
+            self._stitches.visible = bool(trace.stitches)
+            if trace.final_hands is not None:
+                self._final.points = polylines(trace.final_hands)
+            self._final.visible = trace.final_hands is not None
+            if event is not None and 0 <= event < len(trace.events):
+                self._marker.position = trace.events[event].hand
+                self._marker.visible = True
+                self.show_ghost(trace.events[event].configuration)
+        self._server.flush()

@@ -1,0 +1,254 @@
+"""The app's run panel in a real Chromium: Run streams steps, the step slider scrubs, Stitch stitches.
+
+One app (``python app.py``, 4 samples per guide to stay quick) serves a copy of the
+dresser scene and a scene whose pose goal is out of reach; one tab drives it. The
+README's screenshot ``docs/app.png`` is taken here.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from test_app_browser import (CHROMIUM, CHROMIUM_ARGS, RENDER_TIMEOUT, ROOT, START_TIMEOUT, colour_counts, free_port,
+                              needs_chromium, pixels)
+
+SCREENSHOT = ROOT / "docs" / "app.png"
+RUN_TIMEOUT = 240.0  # s: a 64-step run on a busy 2-core machine
+SCENE_UPDATE = 20_000  # characters of JSON: a message this big carries the samples
+VIEWPORT = {"width": 1100, "height": 720}
+pytestmark = [needs_chromium, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("run_scenes")
+    shutil.copy(ROOT / "scenes" / "dresser.json", folder / "dresser.json")
+    dresser = json.loads((folder / "dresser.json").read_text())
+    # The same room, the goal 3 m away: the scene loads, but no plan can reach it.
+    far = {**dresser, "name": "far goal", "goal": {"position": [3.0, 0.0, 0.5], "quaternion_xyzw": [1, 0, 0, 0]}}
+    (folder / "far.json").write_text(json.dumps(far))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def app(scenes, tmp_path_factory):
+    """The app on a free port: its URL, and its process (to check it is still alive)."""
+    port = free_port()
+    logs = tmp_path_factory.mktemp("run_app")
+    with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
+        process = subprocess.Popen([sys.executable, str(ROOT / "app.py"), "--scene", str(scenes / "dresser.json"),
+                                    "--scenes-dir", str(scenes), "--port", str(port), "--samples", "4"],
+                                   cwd=ROOT, stdout=out, stderr=err)
+    deadline = time.monotonic() + START_TIMEOUT
+    while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
+        if process.poll() is not None or time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"app did not start: {(logs / 'stderr.txt').read_text()}")
+        time.sleep(0.2)
+    process.logs = logs
+    yield f"http://127.0.0.1:{port}", process
+    process.terminate()
+    process.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+def open_page(browser, url: str, viewport: dict = VIEWPORT):
+    page = browser.new_page(viewport=viewport)
+    page.set_default_timeout(RENDER_TIMEOUT * 1000)
+    page.goto(url)
+    page.wait_for_selector("canvas")
+    page.get_by_role("button", name="Run").wait_for()
+    return page
+
+
+@pytest.fixture(scope="module")
+def page(browser, app):
+    page = open_page(browser, app[0])
+    yield page
+    page.close()
+
+
+def step_slider(page):
+    """The step slider's thumb: viser's sliders carry no accessible name, but only this one ends at T = 64."""
+    return page.locator('[role=slider][aria-valuemax="64"]').first
+
+
+def readout_step(page) -> int:
+    """The step the readout shows, from its "Step t = K" line."""
+    text = page.get_by_text("Step t =").first.inner_text()
+    return int(text.split("Step t =")[1].split()[0])
+
+
+def wait_for_readout(page, t: int) -> None:
+    page.get_by_text(f"Step t = {t} ").wait_for()
+
+
+def run_to_end(page) -> None:
+    page.get_by_role("button", name="Run").click()
+    page.get_by_text("done in").wait_for(timeout=RUN_TIMEOUT * 1000)
+    wait_for_readout(page, 0)
+
+
+def test_run_scrub_stitch_and_screenshot(page, app):
+    run_to_end(page)
+    assert page.get_by_text("swept-3cm").count() >= 1  # the guide's row in the readout
+    slider = step_slider(page)
+    slider.focus()
+    slider.press("End")  # Mantine's slider: End = its maximum, t = T
+    wait_for_readout(page, 64)
+    slider.press("ArrowLeft")
+    wait_for_readout(page, 63)
+    slider.press("Home")
+    wait_for_readout(page, 0)
+    for _ in range(8):  # a step with guidance at work, for the screenshot's gradient arrows
+        slider.press("ArrowRight")
+    wait_for_readout(page, 8)
+    page.get_by_role("button", name="Stitch").click()
+    page.get_by_text("Event ").first.wait_for(timeout=RUN_TIMEOUT * 1000)
+    page.locator("text=/Stitched:|Stitching failed:/").first.wait_for(timeout=RUN_TIMEOUT * 1000)
+    page.bring_to_front()
+    notice = page.get_by_text("Software WebGL rendering detected")
+    if notice.count():  # viser's notice covers part of the scene
+        notice.locator("xpath=../..").get_by_role("button").first.click()
+    time.sleep(3)  # a few software-WebGL frames for the last updates
+    png = page.screenshot()
+    rgb = pixels(png)
+    counts = colour_counts(rgb)
+    # Not blank: many colours, contrast, and the scene's own tan obstacles.
+    assert counts["distinct"] >= 40 and counts["std"] >= 15 and counts["obstacles"] >= 2000, counts
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    from PIL import Image
+    import io
+    Image.open(io.BytesIO(png)).convert("RGB").quantize(128).save(SCREENSHOT, optimize=True)
+    assert SCREENSHOT.stat().st_size < 1_000_000
+    assert app[1].poll() is None
+
+
+# viser's page talks to the server from a web worker, which hands each batch of received
+# messages to the page with postMessage. Hooking the worker's socket send and its
+# postMessage times both ends where the bytes enter and leave the browser's network side,
+# before the page spends its time drawing (software WebGL on a busy machine).
+HOOK_WORKER = """
+() => {
+  self.__ws = [];
+  const send = WebSocket.prototype.send;
+  WebSocket.prototype.send = function (data) {
+    self.__ws.push(["sent", performance.now(), 0]);
+    return send.call(this, data);
+  };
+  const post = self.postMessage.bind(self);
+  self.postMessage = (message, transfer) => {
+    let size = -1;
+    try { size = JSON.stringify(message).length; } catch (e) {}
+    self.__ws.push(["received", performance.now(), size]);
+    return post(message, transfer);
+  };
+}
+"""
+
+
+def scrub_latencies(page, presses: int = 12) -> list[float]:
+    """ms from each step-slider message the browser sends to the scene update it receives."""
+    workers = page.workers  # blob: URLs; whichever holds the socket logs its frames
+    for worker in workers:
+        worker.evaluate(HOOK_WORKER)
+    slider = step_slider(page)
+    slider.focus()
+    slider.press("Home")
+    wait_for_readout(page, 0)
+    latencies = []
+    for k in range(1, presses + 1):
+        for worker in workers:
+            worker.evaluate("self.__ws.length = 0")
+        slider.press("ArrowRight")
+        wait_for_readout(page, k)
+        log = sorted((entry for worker in workers for entry in worker.evaluate("self.__ws")), key=lambda e: e[1])
+        sent = next(t for kind, t, _ in log if kind == "sent")
+        # The scene update carries the samples' points: far bigger than any GUI message.
+        received = next((t for kind, t, size in log if kind == "received" and t >= sent and size > SCENE_UPDATE),
+                        None)
+        assert received is not None, f"no scene update after the slider message: {log}"
+        latencies.append(received - sent)
+    return latencies
+
+
+def test_every_scrub_sends_a_scene_update(browser, page, app):
+    """Each step-slider move reaches the browser as a scene update; the latency is printed, not asserted
+    (speed lives in ``tools/bench_app.py``)."""
+    if page.get_by_text("Step t =").count() == 0:  # run on its own
+        run_to_end(page)
+    # A small tab in front: the big one stops drawing, so Chromium's software WebGL takes
+    # less of the 2 cores from the server being timed.
+    small = open_page(browser, app[0], {"width": 400, "height": 300})
+    small.bring_to_front()
+    try:
+        latencies = scrub_latencies(small)
+    finally:
+        small.close()
+    print(f"scrub latency, ms: median {statistics.median(latencies):.1f}, max {max(latencies):.1f}")
+    assert len(latencies) == 12 and min(latencies) >= 0
+
+
+def test_two_clients_share_state_and_a_leaving_client_stops_nothing(browser, page, app):
+    second = open_page(browser, app[0], {"width": 700, "height": 480})
+    shown = readout_step(page)
+    wait_for_readout(second, shown)  # the second tab opens on the state the first one set
+    slider = step_slider(page)
+    slider.focus()
+    slider.press("End")
+    wait_for_readout(second, 64)  # the first tab's scrub shows in the second
+    # A client that starts a run and leaves mid-run: the run goes on to the end for the other.
+    second.get_by_role("button", name="Run").click()
+    # the run has started (a short run may already be done: the closing still must not hurt)
+    page.get_by_text(re.compile("Running|done in")).first.wait_for()
+    second.close()
+    page.get_by_text("done in").wait_for(timeout=RUN_TIMEOUT * 1000)
+    wait_for_readout(page, 0)
+    assert app[1].poll() is None
+
+
+def choose(page, label: str, option: str) -> None:
+    page.get_by_role("combobox", name=label).click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def test_missing_waypoint_checkpoint_is_reported_in_the_panel(page, app):
+    choose(page, "Planner", "waypoint")
+    page.get_by_role("button", name="Run").click()
+    page.get_by_text("no waypoint checkpoint").wait_for()
+    assert page.get_by_text("Run failed").count() >= 1
+    choose(page, "Planner", "gpd")
+    assert app[1].poll() is None
+    assert "run failed" in (app[1].logs / "stderr.txt").read_text()
+
+
+def test_unreachable_goal_is_reported_in_the_panel(page, app):
+    choose(page, "Scene", "far.json")
+    page.get_by_text("far goal").first.wait_for()
+    page.get_by_text("Cannot plan").first.wait_for()
+    page.get_by_role("button", name="Run").click()
+    page.get_by_text("Cannot plan this scene").wait_for()
+    assert "cannot plan" in (app[1].logs / "stderr.txt").read_text()
+    choose(page, "Scene", "dresser.json")
+    # The planning problem goes with the scene: every "Cannot plan" line leaves the panel.
+    page.get_by_text("Cannot plan").first.wait_for(state="detached")
+    page.get_by_text("No run yet").wait_for()
+    assert app[1].poll() is None

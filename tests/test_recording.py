@@ -1,0 +1,112 @@
+"""``app.py --record OUT.rrd --headless``: the recording is read back with Rerun's own tools.
+
+``rerun rrd verify`` checks the file; :class:`rerun.chunk.RrdReader` lists its entities
+and the ``diffusion_step`` values each one was logged at. Also the start-up errors that
+only the planner side can raise: a wrong checkpoint, a goal that cannot be reached.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RERUN = Path(sys.executable).with_name("rerun")
+T = 64  # the shipped checkpoint's diffusion steps
+
+
+def app(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "app.py"), *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("rrd") / "dresser.rrd"
+    result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--record", str(out), "--headless",
+                 "--samples", "2")
+    assert result.returncode in (0, 1), result.stderr  # 1: recorded, but stitching found no path
+    assert f"wrote {out}" in result.stdout
+    return out
+
+
+def steps_per_entity(path: Path) -> dict[str, set[int]]:
+    """Every entity path in the recording, with the diffusion_step values it has data at."""
+    from rerun.chunk import RrdReader
+
+    steps: dict[str, set[int]] = {}
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        values = steps.setdefault(str(chunk.entity_path), set())
+        if "diffusion_step" in batch.schema.names:
+            values.update(batch.column("diffusion_step").to_pylist())
+    return steps
+
+
+@pytest.mark.slow
+def test_recording_verifies_and_has_the_documented_entities(recording):
+    if RERUN.exists():
+        verified = subprocess.run([str(RERUN), "rrd", "verify", str(recording)], capture_output=True, text=True)
+        assert verified.returncode == 0, verified.stderr
+    steps = steps_per_entity(recording)
+    for entity in ("/world/obstacles/0_top", "/world/robot_joints", "/world/goal", "/world/plan",
+                   "/world/diffusion/trajectories", "/world/diffusion/best",
+                   "/world/diffusion/control_points/swept-3cm", "/world/diffusion/gradients/swept-3cm",
+                   "/costs/swept-3cm/min", "/costs/swept-3cm/mean", "/costs/colliding",
+                   "/world/stitch/segments", "/stitch/events"):
+        assert entity in steps, f"{entity} missing; have {sorted(steps)}"
+    # The robot's meshes came through Rerun's URDF loader (the package:// paths resolved).
+    assert any(e.startswith("/world/robot/") and "visual_geometries" in e for e in steps), sorted(steps)
+    for entity in ("/world/diffusion/trajectories", "/costs/swept-3cm/min"):
+        assert steps[entity] == set(range(T + 1)), f"{entity}: {sorted(steps[entity])}"
+
+
+def test_wrong_checkpoint_exits_2_with_one_line(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_text("not a checkpoint")
+    result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--checkpoint", str(bad), "--port", "8089",
+                 timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gpd_viz: error: checkpoint:") and "bad.pt" in lines[0], lines
+
+
+def test_missing_checkpoint_exits_2_with_one_line(tmp_path):
+    missing = tmp_path / "none.pt"
+    result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--checkpoint", str(missing), "--headless",
+                 "--record", str(tmp_path / "out.rrd"), timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"gpd_viz: error: {missing}: no polynomial checkpoint; train one with "
+        f"`python -m gpd_viz train data/train --out {missing}`"]
+
+
+def test_unreachable_goal_exits_2_with_the_reason(tmp_path):
+    scene = json.loads((ROOT / "scenes" / "dresser.json").read_text())
+    scene["goal"] = {"position": [3.0, 0.0, 0.5], "quaternion_xyzw": [1, 0, 0, 0]}
+    path = tmp_path / "far.json"
+    path.write_text(json.dumps(scene))
+    result = app("--scene", str(path), "--headless", "--record", str(tmp_path / "far.rrd"), timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gpd_viz: error:") and "goal" in lines[0], lines
+    assert not (tmp_path / "far.rrd").exists()
+
+
+@pytest.mark.slow
+def test_fewer_steps_respace_the_schedule(tmp_path):
+    out = tmp_path / "short.rrd"
+    result = app("--scene", str(ROOT / "scenes" / "cubby.json"), "--record", str(out), "--headless",
+                 "--samples", "2", "--steps", "8")
+    assert result.returncode in (0, 1), result.stderr
+    assert steps_per_entity(out)["/world/diffusion/trajectories"] == set(range(9))
+
+
+def test_record_needs_headless():
+    result = app("--record", "x.rrd", timeout=60)
+    assert result.returncode == 2 and "--headless and --record go together" in result.stderr
+
