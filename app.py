@@ -27,6 +27,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="scene JSON file to show first (default: %(default)s)")
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="polynomial prior checkpoint (default: checkpoints/gpd_panda.pt)")
+    parser.add_argument("--waypoint-checkpoint", type=Path, default=None,
+                        help="waypoint-space model for the waypoint planner (default: checkpoints/waypoint_panda.pt)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="address to listen on (default: %(default)s, this machine only)")
     parser.add_argument("--port", type=port_number, default=8080, help="port to listen on (default: %(default)s)")
@@ -55,7 +57,8 @@ if __name__ == "__main__":
     # After parsing: --help should not wait for torch and viser to import.
     from gpd_viz.planners import DEFAULT_CHECKPOINTS, Options
 
-    checkpoints = {**DEFAULT_CHECKPOINTS, **({"polynomial": args.checkpoint} if args.checkpoint else {})}
+    checkpoints = {**DEFAULT_CHECKPOINTS, **({"polynomial": args.checkpoint} if args.checkpoint else {}),
+                   **({"waypoint": args.waypoint_checkpoint} if args.waypoint_checkpoint else {})}
     options = Options(samples=args.samples, seed=args.seed, checkpoints=checkpoints, steps=args.steps)
     if args.headless:
         from gpd_viz.viz.headless import record

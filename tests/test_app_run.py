@@ -46,7 +46,8 @@ def app(scenes, tmp_path_factory):
     logs = tmp_path_factory.mktemp("run_app")
     with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
         process = subprocess.Popen([sys.executable, str(ROOT / "app.py"), "--scene", str(scenes / "dresser.json"),
-                                    "--scenes-dir", str(scenes), "--port", str(port), "--samples", "4"],
+                                    "--scenes-dir", str(scenes), "--port", str(port), "--samples", "4",
+                                    "--waypoint-checkpoint", str(logs / "none.pt")],
                                    cwd=ROOT, stdout=out, stderr=err)
     deadline = time.monotonic() + START_TIMEOUT
     while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
@@ -208,6 +209,8 @@ def test_every_scrub_sends_a_scene_update(browser, page, app):
 
 
 def test_two_clients_share_state_and_a_leaving_client_stops_nothing(browser, page, app):
+    if page.get_by_text("Step t =").count() == 0:  # run on its own
+        run_to_end(page)
     second = open_page(browser, app[0], {"width": 700, "height": 480})
     shown = readout_step(page)
     wait_for_readout(second, shown)  # the second tab opens on the state the first one set

@@ -27,7 +27,7 @@ def tabletop():
         yield problem, context
 
 
-@pytest.mark.parametrize("name", ["pd", "gpd", "gpd-7g", "gpds", "pds", "gs", "rrt-connect"])
+@pytest.mark.parametrize("name", ["pd", "gpd", "gpd-7g", "gpds", "pds", "gs", "waypoint", "rrt-connect"])
 def test_every_planner_returns_a_path_from_start_to_goal(tabletop, name):
     _, context = tabletop
     plan = PLANNERS[name].run(context, FAST)
