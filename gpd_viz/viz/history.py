@@ -16,7 +16,7 @@ import torch
 
 from ..costs import Guide
 from ..diffusion.sampler import Step, decode
-from ..planners import Context, selection_cost
+from ..planners import Context
 
 HAND = "panda_hand"
 # Gradient arrows start at these waypoints of each decoded trajectory: the ends are fixed
@@ -35,7 +35,7 @@ class StepFrame:
     arrow_to: np.ndarray  # (G, N, A, 3) the same once the guide's update is applied
     cost: np.ndarray  # (G, N) each guide's cost of its own samples
     colliding: np.ndarray  # (G, N) bool, sphere model
-    best: tuple[int, int]  # (guide, sample) of the lowest selection cost
+    best: tuple[int, int]  # (guide, sample): the lowest cost among the free samples (or all if none is free)
     best_q: np.ndarray  # (H, 7) that trajectory in joint space
 
     @property
@@ -62,7 +62,9 @@ def frame_from_step(context: Context, step: Step) -> StepFrame:
     joints = torch.cat([step.x.transpose(-1, -2), step.q, moved], dim=2)
     hands = hand_positions(context, joints)
     control, paths, arrow_to = np.split(hands, [length, length + step.q.shape[2]], axis=2)
-    ranking = selection_cost(context, step.q.flatten(0, 1))
+    # The step's own figures rank the samples (free ones first, then by their guide's cost): a
+    # selection_cost pass per step would cost the live run another FK and distance evaluation.
+    ranking = step.colliding.flatten().double() * (1 + step.cost.flatten().max()) + step.cost.flatten()
     flat = int(ranking.argmin())
     best = (flat // n, flat % n)
     return StepFrame(step.t, control, paths, paths[:, :, ARROW_WAYPOINTS], arrow_to, step.cost.cpu().numpy(),

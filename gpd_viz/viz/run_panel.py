@@ -31,6 +31,9 @@ from .stitch_trace import StitchTrace
 
 PLAY_SECONDS = 4.0  # an animation of the chosen trajectory, whatever its number of waypoints
 
+# s: during a run, at most one draw per this interval (every step is kept; the newest is drawn).
+LIVE_DRAW_INTERVAL = 0.2
+
 
 def _say(text: str) -> None:
     print(f"gpd_viz: {text}", file=sys.stderr, flush=True)
@@ -271,6 +274,9 @@ class RunPanel:
                 self.draw()
             except Exception as e:  # noqa: BLE001 - a drawing bug must not end the drawing thread
                 _say(f"drawing failed: {type(e).__name__}: {e}")
+            worker = self._worker
+            if worker is not None and worker.alive:  # streaming: leave the cores to the planner between draws
+                time.sleep(LIVE_DRAW_INTERVAL)
 
     def draw(self) -> None:
         """Draw the step, waypoint and stitch event the sliders ask for."""
