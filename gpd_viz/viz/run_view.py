@@ -5,7 +5,7 @@ why names are not reused); within a run, showing another step only assigns new
 arrays to the existing nodes, so a scrub is one small update per node.
 
 Colours: samples run from blue (lowest cost at this step) to orange (highest); the
-best sample (lowest selection cost) is thick and black; each guide has its own
+best sample (lowest cost among the free ones) is thick and black; each guide has its own
 colour for its control polygons and gradient arrows. Stitching: colliding windows
 red, RRT-Connect stitches yellow, the final path green.
 """
