@@ -41,6 +41,11 @@ def polylines(points: np.ndarray) -> np.ndarray:
     return segments.reshape(-1, 2, 3).astype(np.float32)
 
 
+def drawn_waypoints(horizon: int) -> np.ndarray:
+    """Every other waypoint and the last: the paths are smooth, and a 7 x 32 scrub sends half the points."""
+    return np.unique(np.r_[0:horizon:2, horizon - 1])
+
+
 def cost_colors(cost: np.ndarray, segments_each: int) -> np.ndarray:
     """(G, N) costs -> (G * N * segments_each, 2, 3) colours, blue (low) to orange (high) on a log scale."""
     level = np.log1p(np.maximum(cost, 0)).ravel()
@@ -123,8 +128,9 @@ class RunView:
                 self._control.colors = np.repeat(guide_rgb, n * (length - 1), axis=0)[:, None].repeat(2, axis=1)
                 self._control_points.points = frame.control.reshape(-1, 3).astype(np.float32)
                 self._control_points.colors = np.repeat(guide_rgb, n * length, axis=0)
-                self._paths.points = polylines(frame.paths)
-                self._paths.colors = cost_colors(frame.cost, frame.paths.shape[2] - 1)
+                drawn = frame.paths[:, :, drawn_waypoints(frame.paths.shape[2])]
+                self._paths.points = polylines(drawn)
+                self._paths.colors = cost_colors(frame.cost, drawn.shape[2] - 1)
             self._best.points = polylines(frame.paths[frame.best])
             for i, (arrows, tips) in enumerate(zip(self._arrows, self._tips)):
                 on = i < len(arrows_on) and arrows_on[i]
