@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from test_app_browser import (CHROMIUM, CHROMIUM_ARGS, RENDER_TIMEOUT, ROOT, START_TIMEOUT, colour_counts, free_port,
+from test_app_browser import (RENDER_TIMEOUT, ROOT, START_TIMEOUT, browser, colour_counts, free_port,  # noqa: F401
                               needs_chromium, pixels)
 
 SCREENSHOT = ROOT / "docs" / "app.png"
@@ -59,16 +59,6 @@ def app(scenes, tmp_path_factory):
     yield f"http://127.0.0.1:{port}", process
     process.terminate()
     process.wait(timeout=10)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 def open_page(browser, url: str, viewport: dict = VIEWPORT):
