@@ -253,6 +253,22 @@ class Robot:
         """(..., 7) -> (..., 4, 4) world transform of one link."""
         return self.link_transforms(q)[..., self.link_index(link), :, :]
 
+    def held_poses(self, q: torch.Tensor) -> torch.Tensor:
+        """World poses of the held boxes: (..., 7) -> (..., A, 4, 4), in ``attached`` order.
+
+        Each is its link's pose times the box's pose in that link's frame.
+        """
+        links = self.link_transforms(q)
+        poses = [links[..., self.link_names.index(a.link), :, :] @ self._box_frame(a) for a in self.attached]
+        return torch.stack(poses, dim=-3) if poses else links[..., :0, :, :]
+
+    def _box_frame(self, attached: Attached) -> torch.Tensor:
+        local = torch.eye(4, dtype=self.dtype, device=self.device)
+        local[:3, :3] = quaternion_xyzw_to_matrix(torch.tensor(attached.box.quaternion_xyzw, dtype=self.dtype,
+                                                                device=self.device))
+        local[:3, 3] = torch.tensor(attached.box.position, dtype=self.dtype, device=self.device)
+        return local
+
     def spheres(self, q: torch.Tensor) -> torch.Tensor:
         """World centres of the collision spheres: (..., 7) -> (..., S, 3); radii in ``sphere_radii``."""
         frames = self._forward(self._flat(q))
@@ -323,7 +339,6 @@ class Robot:
         Damped least squares, dq = J^T (J J^T + lambda I)^-1 e, steps clamped to 0.5 rad
         and the result to the joint limits. Returns q (M, K, 7) and converged (M, K).
         """
-        from .geometry import quaternion_xyzw_to_matrix
 
         opts = dict(dtype=self.dtype, device=self.device)
         m = positions.shape[0]

@@ -7,6 +7,7 @@ own browser download is not used) and are skipped without it.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import socket
@@ -71,15 +72,16 @@ def run_app(*args: str) -> subprocess.CompletedProcess:
                           timeout=START_TIMEOUT)
 
 
-@pytest.fixture(scope="module")
-def app_url(scenes, tmp_path_factory):
-    """The app serving shelf.json on a free port; its URL once it says it is serving."""
+@contextlib.contextmanager
+def start_app(args: list[str], logs: Path):
+    """``python app.py ARGS`` on a free port, yielded (URL, process) once it says it is serving.
+
+    Output goes to files in ``logs``, not pipes: nobody reads a pipe while the tests run,
+    and a full one would stall the app.
+    """
     port = free_port()
-    logs = tmp_path_factory.mktemp("app")
-    # Output to files, not pipes: nobody reads a pipe while the tests run, and a full one would stall the app.
     with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
-        process = subprocess.Popen([sys.executable, str(ROOT / "app.py"), "--scene", str(scenes / "shelf.json"),
-                                    "--scenes-dir", str(scenes), "--port", str(port)],
+        process = subprocess.Popen([sys.executable, str(ROOT / "app.py"), *args, "--port", str(port)],
                                    cwd=ROOT, stdout=out, stderr=err)
     deadline = time.monotonic() + START_TIMEOUT
     while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
@@ -87,11 +89,21 @@ def app_url(scenes, tmp_path_factory):
             pytest.fail(f"app exited with {process.returncode}: {(logs / 'stderr.txt').read_text()}")
         if time.monotonic() > deadline:
             process.kill()
-            pytest.fail(f"app did not start within {START_TIMEOUT} s")
+            pytest.fail(f"app did not start within {START_TIMEOUT} s: {(logs / 'stderr.txt').read_text()}")
         time.sleep(0.2)
-    yield f"http://127.0.0.1:{port}"
-    process.terminate()
-    process.wait(timeout=10)
+    try:
+        yield f"http://127.0.0.1:{port}", process
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def app_url(scenes, tmp_path_factory):
+    """The app serving shelf.json; its URL."""
+    with start_app(["--scene", str(scenes / "shelf.json"), "--scenes-dir", str(scenes)],
+                   tmp_path_factory.mktemp("app")) as (url, _):
+        yield url
 
 
 @pytest.fixture(scope="module")

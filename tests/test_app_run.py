@@ -11,15 +11,13 @@ import json
 import re
 import shutil
 import statistics
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from test_app_browser import (RENDER_TIMEOUT, ROOT, START_TIMEOUT, browser, colour_counts, free_port,  # noqa: F401
-                              needs_chromium, pixels)
+from test_app_browser import (RENDER_TIMEOUT, ROOT, browser, colour_counts, needs_chromium, pixels,  # noqa: F401
+                              start_app)
 
 SCREENSHOT = ROOT / "docs" / "app.png"
 RUN_TIMEOUT = 240.0  # s: a 64-step run on a busy 2-core machine
@@ -41,24 +39,12 @@ def scenes(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def app(scenes, tmp_path_factory):
-    """The app on a free port: its URL, and its process (to check it is still alive)."""
-    port = free_port()
+    """The app: its URL, and its process (to check it is still alive; ``process.logs`` holds its output)."""
     logs = tmp_path_factory.mktemp("run_app")
-    with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
-        process = subprocess.Popen([sys.executable, str(ROOT / "app.py"), "--scene", str(scenes / "dresser.json"),
-                                    "--scenes-dir", str(scenes), "--port", str(port), "--samples", "4",
-                                    "--waypoint-checkpoint", str(logs / "none.pt")],
-                                   cwd=ROOT, stdout=out, stderr=err)
-    deadline = time.monotonic() + START_TIMEOUT
-    while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
-        if process.poll() is not None or time.monotonic() > deadline:
-            process.kill()
-            pytest.fail(f"app did not start: {(logs / 'stderr.txt').read_text()}")
-        time.sleep(0.2)
-    process.logs = logs
-    yield f"http://127.0.0.1:{port}", process
-    process.terminate()
-    process.wait(timeout=10)
+    with start_app(["--scene", str(scenes / "dresser.json"), "--scenes-dir", str(scenes), "--samples", "4",
+                    "--waypoint-checkpoint", str(logs / "none.pt")], logs) as (url, process):
+        process.logs = logs
+        yield url, process
 
 
 def open_page(browser, url: str, viewport: dict = VIEWPORT):

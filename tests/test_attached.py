@@ -70,3 +70,22 @@ def test_costs_see_the_held_object():
         robot = Robot(attached=scene.robot.attached)
         costs[length] = guide_costs(SphereChecker(scene, robot), PRESETS["1g"], q)["collision"].item()
     assert costs[0.6] > 0 and costs[0.1] == 0
+
+
+def test_held_poses_match_the_pybullet_body():
+    """Robot.held_poses (drawn by the app and the recording) puts the box where pybullet's checker has it."""
+    rod = Box("rod", (0.02, -0.01, 0.15), (0.2, 0.1, 0.3, 0.927), (0.03, 0.04, 0.2))
+    scene = Scene("tilted", (), READY, JointGoal(READY), RobotSetup(attached=(Attached("panda_link6", rod),)))
+    robot = Robot(attached=scene.robot.attached, dtype=torch.float64)
+    q = np.array([0.4, -0.3, 0.2, -2.0, 0.5, 1.8, -0.4])
+    with ExactChecker(scene, robot) as exact:
+        exact.collision(q)
+        held = exact._held[0][0]
+        position, quaternion = exact._pb.getBasePositionAndOrientation(held, physicsClientId=exact.client)
+        rotation = np.array(exact._pb.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+    pose = robot.held_poses(torch.tensor(q)).numpy()
+    assert pose.shape == (1, 4, 4)
+    assert np.allclose(pose[0, :3, 3], position, atol=1e-6)
+    assert np.allclose(pose[0, :3, :3], rotation, atol=1e-6)
+    assert robot.held_poses(torch.zeros(3, 5, 7)).shape == (3, 5, 1, 4, 4)
+    assert Robot().held_poses(torch.zeros(2, 7)).shape == (2, 0, 4, 4)

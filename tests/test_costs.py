@@ -26,15 +26,21 @@ def test_swept_volume_sees_tunnelling_that_waypoints_miss():
     assert cost[0, 0] == 0 and cost[1, 0] > 0
 
 
-def test_costs_gradients_match_finite_differences():
+def _dresser_samples(seed: int, samples: int, noise: float):
+    """Float64 sphere checker of the dresser scene, and (7, samples, 7, 8) control points scattered about
+    the straight start-goal line (leaf tensor with grad), with the generator that made them."""
     scene = load_scene(SCENES / "dresser.json")
-    robot = Robot(dtype=torch.float64)
-    checker = SphereChecker(scene, robot)
-    guides = PRESETS["7g"]
-    g = torch.Generator().manual_seed(0)
+    checker = SphereChecker(scene, Robot(dtype=torch.float64))
+    g = torch.Generator().manual_seed(seed)
     start, goal = torch.tensor(scene.start, dtype=torch.float64), torch.tensor(scene.goal.joints, dtype=torch.float64)
-    line = torch.stack([start + (goal - start) * t for t in torch.linspace(0, 1, 8, dtype=torch.float64)], -1)
-    alpha = (line + 0.3 * torch.randn(7, 2, 7, 8, generator=g, dtype=torch.float64)).requires_grad_(True)
+    line = start[:, None] + (goal - start)[:, None] * torch.linspace(0, 1, 8, dtype=torch.float64)
+    alpha = line + noise * torch.randn(7, samples, 7, 8, generator=g, dtype=torch.float64)
+    return checker, alpha.requires_grad_(True), g
+
+
+def test_costs_gradients_match_finite_differences():
+    checker, alpha, g = _dresser_samples(seed=0, samples=2, noise=0.3)
+    guides = PRESETS["7g"]
     basis = bernstein.basis(dtype=torch.float64)
 
     def total(a):
@@ -84,14 +90,8 @@ def _dense_costs(checker, guides, q):
 
 def test_broad_phases_change_no_cost_nor_gradient():
     """The broad phases skip only terms that are exactly 0: costs and gradients equal the dense ones."""
-    scene = load_scene(SCENES / "dresser.json")
-    robot = Robot(dtype=torch.float64)
-    checker = SphereChecker(scene, robot)
+    checker, alpha, _ = _dresser_samples(seed=1, samples=16, noise=0.5)
     guides = PRESETS["7g"]
-    g = torch.Generator().manual_seed(1)
-    start, goal = torch.tensor(scene.start, dtype=torch.float64), torch.tensor(scene.goal.joints, dtype=torch.float64)
-    line = torch.stack([start + (goal - start) * t for t in torch.linspace(0, 1, 8, dtype=torch.float64)], -1)
-    alpha = (line + 0.5 * torch.randn(7, 16, 7, 8, generator=g, dtype=torch.float64)).requires_grad_(True)
     q = (alpha @ bernstein.basis(dtype=torch.float64)).transpose(-1, -2)
     terms, colliding = guide_costs_and_collisions(checker, guides, q)
     fast = terms["collision"] + terms["self"]

@@ -110,3 +110,21 @@ def test_record_needs_headless():
     result = app("--record", "x.rrd", timeout=60)
     assert result.returncode == 2 and "--headless and --record go together" in result.stderr
 
+
+
+def test_held_box_moves_with_the_hand(tmp_path):
+    """A scene with a held box: the box has its own entity, posed at every waypoint of the plan."""
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "holding.rrd"
+    result = app("--scene", str(ROOT / "scenes" / "cubby_holding.json"), "--record", str(out), "--headless",
+                 "--samples", "2", "--steps", "4")
+    assert result.returncode in (0, 1), result.stderr
+    waypoints = {}
+    for chunk in RrdReader(out).stream():
+        batch = chunk.to_record_batch()
+        if "waypoint" in batch.schema.names:
+            waypoints.setdefault(str(chunk.entity_path), set()).update(batch.column("waypoint").to_pylist())
+    held, joints = waypoints.get("/world/held/0_held_box"), waypoints.get("/world/robot_joints")
+    assert held and held == joints, (sorted(waypoints), held, joints)
+    assert "/world/held/0_held_box" in steps_per_entity(out)

@@ -273,7 +273,7 @@ def register(commands) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA if available), cpu, cuda or cuda:N")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--save-every", type=int, default=1000, help="steps between checkpoints")
-    p.add_argument("--base", type=int, help="UNet width of the first level (default: 16 polynomial, 32 waypoint)")
+    p.add_argument("--base", type=int, help="UNet width of the first level (default 16)")
     p.add_argument("--mults", help="comma-separated width multipliers per level (default 1,2,4)")
     p.add_argument("--time-dim", type=int, help="timestep embedding size (default 32)")
     p.add_argument("--kernel-size", type=int, help="Conv1d kernel (default: 3 polynomial, 5 waypoint)")

@@ -27,7 +27,7 @@ from ..robot import ARM_JOINTS
 from ..scene import Box, Cylinder, PoseGoal, Scene
 from .history import StepFrame, hand_positions
 from .run_view import BEST_COLOR, FINAL_COLOR, STITCH_COLOR, WINDOW_COLOR, cost_colors, guide_color
-from .scene_view import FINGER_JOINTS, OBSTACLE_COLORS
+from .scene_view import FINGER_JOINTS, HELD_COLOR, OBSTACLE_COLORS
 
 APPLICATION_ID = "gpd_viz"
 ROBOT = "world/robot"
@@ -85,11 +85,27 @@ class Recorder:
         if isinstance(scene.goal, PoseGoal):
             goal = np.asarray(scene.goal.position)
         rec.log("world/goal", rr.Points3D([goal], radii=[0.02], colors=[FINAL_COLOR], labels=["goal"]), static=True)
+        for index, attached in enumerate(self._context.robot.attached):
+            rec.log(self._held_path(index), rr.Boxes3D(half_sizes=[np.asarray(attached.box.size) / 2],
+                                                      colors=[HELD_COLOR], fill_mode="solid"), static=True)
         rec.set_time("diffusion_step", sequence=0)
         self._log_robot(self._context.start[None])  # the arm at the start while the samples are denoised
 
+    def _held_path(self, index: int) -> str:
+        return f"world/held/{index}_{entity_name(self._context.robot.attached[index].box.name)}"
+
     def _log_robot(self, path: np.ndarray, timeline: str | None = None) -> None:
-        """The arm's joint transforms: (K, 7) configurations, as columns on ``timeline`` (or at the current time)."""
+        """The arm's joint transforms and the held boxes' poses: (K, 7) configurations, as columns on
+        ``timeline`` (or at the current time)."""
+        held = self._context.robot.held_poses(torch.as_tensor(path)).cpu().double().numpy()  # (K, A, 4, 4)
+        for index in range(held.shape[1]):
+            translation, rotation = held[:, index, :3, 3], held[:, index, :3, :3]
+            if timeline is None:
+                self._rec.log(self._held_path(index), rr.Transform3D(translation=translation[0], mat3x3=rotation[0]))
+            else:
+                self._rec.send_columns(self._held_path(index),
+                                       indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(path)))],
+                                       columns=rr.Transform3D.columns(translation=translation, mat3x3=rotation))
         opening = self._context.scene.robot.finger_opening
         values = {name: path[:, i] for i, name in enumerate(ARM_JOINTS)}
         values.update({name: np.full(len(path), opening) for name in FINGER_JOINTS})

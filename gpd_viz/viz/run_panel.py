@@ -91,9 +91,11 @@ class RunPanel:
             self._prepared = prepared
             try:
                 self._context = Context.build(prepared.scene, device=self._options.device)
+                self._run_view.set_held(self._context.robot)
                 self._problem = None
                 self._message("")
             except ProblemError as e:
+                self._run_view.set_held(None)
                 self._problem = str(e)
                 _say(f"{prepared.scene.name}: cannot plan: {e}")
                 self._message(f"**Cannot plan this scene:** {e}")

@@ -13,10 +13,13 @@ red, RRT-Connect stitches yellow, the final path green.
 from __future__ import annotations
 
 import numpy as np
+import torch
 import viser
+import viser.transforms as vtf
 import yourdfpy
 from viser.extras import ViserUrdf
 
+from ..robot import Robot
 from .history import StepFrame
 from .scene_view import urdf_configuration
 from .stitch_trace import StitchTrace
@@ -67,6 +70,9 @@ class RunView:
         self._ghost_root = server.scene.add_frame("/waypoint_robot", show_axes=False, visible=False)
         self._ghost = ViserUrdf(server, urdf, root_node_name=self._ghost_root.name,
                                 mesh_color_override=WAYPOINT_GHOST)
+        self._held_robot: Robot | None = None
+        self._held: list[viser.BoxHandle] = []
+        self._held_made = 0  # for fresh node names
 
     def set_robot(self, urdf: yourdfpy.URDF, finger_opening: float) -> None:
         """A scene with another URDF: rebuild the ghost from it."""
@@ -78,6 +84,17 @@ class RunView:
                                     mesh_color_override=WAYPOINT_GHOST)
             self._urdf = urdf
         self._opening = finger_opening
+
+    def set_held(self, robot: Robot | None) -> None:
+        """The boxes ``robot`` holds (the scene's ``robot.attached``) move with the ghost; None: nothing held."""
+        for node in self._held:
+            node.remove()
+        self._held_robot = robot if robot is not None and robot.attached else None
+        attached = self._held_robot.attached if self._held_robot is not None else ()
+        self._held_made += 1
+        self._held = [self._server.scene.add_box(f"{self._ghost_root.name}/held_{self._held_made}_{i}",
+                                                 color=WAYPOINT_GHOST[:3], opacity=WAYPOINT_GHOST[3],
+                                                 dimensions=a.box.size) for i, a in enumerate(attached)]
 
     def clear(self) -> None:
         if self._root is not None:
@@ -145,6 +162,10 @@ class RunView:
 
     def show_ghost(self, joints: np.ndarray) -> None:
         self._ghost.update_cfg(urdf_configuration(self._urdf, joints, self._opening))
+        if self._held_robot is not None:
+            poses = self._held_robot.held_poses(torch.as_tensor(joints)).cpu().double().numpy()
+            for node, pose in zip(self._held, poses):
+                node.position, node.wxyz = pose[:3, 3], vtf.SO3.from_matrix(pose[:3, :3]).wxyz
         self._ghost_root.visible = True
 
     def show_stitching(self, trace: StitchTrace, event: int | None) -> None:

@@ -25,7 +25,7 @@ from viser.extras import ViserUrdf
 
 from ..collision import SphereChecker
 from ..robot import ARM_JOINTS, IKError, Robot, panda_urdf_path
-from ..scene import Attached, Box, Cylinder, JointGoal, Obstacle, PoseGoal, Scene, SceneError, Sphere
+from ..scene import Box, Cylinder, JointGoal, Obstacle, PoseGoal, Scene, SceneError, Sphere
 
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 OBSTACLE_COLORS = {Box: (196, 168, 132), Cylinder: (150, 160, 176), Sphere: (206, 128, 112)}
@@ -94,6 +94,12 @@ def prepare(scene: Scene) -> PreparedScene:
     # What reading a URDF raises: a missing file, not a Panda, bad XML (lxml's errors are SyntaxErrors).
     except (OSError, ValueError, SyntaxError) as e:
         raise SceneError(scene.source, "robot.urdf", f"cannot load {urdf_path}: {e}") from None
+    if scene.robot.attached:  # the same robot holding the boxes; their links are known only now
+        try:
+            robot = Robot(urdf_path, finger_opening=scene.robot.finger_opening, dtype=torch.float64,
+                          attached=scene.robot.attached)
+        except ValueError as e:
+            raise SceneError(scene.source, "robot.attached", str(e)) from None
     goal_joints, goal_problem = _goal_joints(robot, scene)
     configurations = [np.asarray(scene.start)] + ([goal_joints] if goal_joints is not None else [])
     link_origins = robot.link_transforms(torch.tensor(np.stack(configurations)))[..., :3, 3].reshape(-1, 3).numpy()
@@ -102,17 +108,10 @@ def prepare(scene: Scene) -> PreparedScene:
                 for o in scene.obstacles]
     if isinstance(scene.goal, PoseGoal):  # its axes are drawn even when IK finds no arm to reach them
         corners.append(_box_corners(np.asarray(scene.goal.position), np.eye(3), np.full(3, LINK_MARGIN)))
-    held = tuple((a.box, _held_pose(robot, a, q), k == 1) for k, q in enumerate(configurations)
-                 for a in scene.robot.attached)
+    poses = robot.held_poses(torch.tensor(np.stack(configurations))).numpy()  # (K, A, 4, 4)
+    held = tuple((a.box, poses[k, i], k == 1) for k in range(len(configurations))
+                 for i, a in enumerate(scene.robot.attached))
     return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners), held)
-
-
-def _held_pose(robot: Robot, attached: Attached, q: np.ndarray) -> np.ndarray:
-    """World pose (4, 4) of a held box at configuration q: its link's pose times its pose on the link."""
-    local = np.eye(4)
-    local[:3, :3] = _rotation(attached.box.quaternion_xyzw)
-    local[:3, 3] = attached.box.position
-    return robot.link_pose(torch.tensor(q), attached.link).numpy() @ local
 
 
 def _goal_joints(robot: Robot, scene: Scene) -> tuple[np.ndarray | None, str | None]:

@@ -1,0 +1,33 @@
+"""The run view's waypoint ghost, in-process on a real viser server (no browser needed)."""
+
+import numpy as np
+import torch
+import viser
+
+from conftest import SCENES
+from gpd_viz.robot import Robot
+from gpd_viz.scene import load_scene
+from gpd_viz.viz.run_view import RunView
+from gpd_viz.viz.scene_view import prepare
+from test_app_browser import free_port
+
+
+def test_the_ghost_carries_the_held_box_and_drops_it_for_a_bare_scene():
+    scene = load_scene(SCENES / "cubby_holding.json")
+    prepared = prepare(scene)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        view = RunView(server, prepared.urdf, scene.robot.finger_opening)
+        robot = Robot(attached=scene.robot.attached)
+        view.set_held(robot)
+        q = np.array(scene.start) + 0.3
+        view.show_ghost(q)
+        (box,) = view._held
+        pose = robot.held_poses(torch.tensor(q)).numpy()[0]
+        assert np.allclose(box.position, pose[:3, 3], atol=1e-5)
+        assert tuple(box.dimensions) == scene.robot.attached[0].box.size
+        view.set_held(Robot())  # next scene holds nothing
+        assert view._held == []
+        view.show_ghost(q)
+    finally:
+        server.stop()
