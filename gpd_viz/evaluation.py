@@ -20,7 +20,7 @@ import math
 import numpy as np
 import torch
 
-from .data.expert import resample
+from .smoothing import resample
 from .geometry import quaternion_xyzw_to_matrix
 from .planners import Context
 from .scene import JointGoal, PoseGoal

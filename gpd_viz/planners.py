@@ -99,6 +99,7 @@ class Options:
     steps: int | None = None  # diffusion steps; fewer than the model's T respace its schedule
     rrt_time: float = 2.0  # s, for rrt-connect
     stitch_time: float = 5.0  # s, bound on the whole stitching
+    smooth: bool = True  # replace a stitched path by the lowest-degree free polynomial near it
     gaussian_samples: int = 1000  # for gs
     gaussian_std: float = 0.3  # rad, noise on gs's interior control points
     checkpoints: dict[str, Path] | None = None  # space -> checkpoint; defaults to DEFAULT_CHECKPOINTS
@@ -186,7 +187,7 @@ def stitch_stream(context: Context, candidates: torch.Tensor, options: Options =
     :func:`selection_cost`; the generator returns the :class:`StitchResult`."""
     costs = selection_cost(context, candidates).cpu().numpy()
     return stitch_steps(context.exact, candidates.double().cpu().numpy(), costs, seed=options.seed,
-                        time_limit=options.stitch_time)
+                        time_limit=options.stitch_time, spheres=context.spheres if options.smooth else None)
 
 
 def _stitch(context: Context, candidates: torch.Tensor, options: Options) -> tuple[StitchResult, float]:
@@ -204,7 +205,7 @@ def _run_diffusion(planner: Planner, with_stitching: bool) -> Callable[[Context,
             path = _best(context, kept[-1].q.flatten(0, 1))
             return Plan(path, denoise, 0.0, time.perf_counter() - t0)
         result, stitch_s = _stitch(context, stitch_candidates(kept), options)
-        return Plan(result.path if result.success else None, denoise, stitch_s, time.perf_counter() - t0,
+        return Plan(result.final if result.success else None, denoise, stitch_s, time.perf_counter() - t0,
                     result.failure, result)
     return run
 
@@ -230,7 +231,7 @@ def _run_gaussian(context: Context, options: Options) -> Plan:
     q = bernstein.decode(alpha).transpose(-1, -2)
     sample_s = time.perf_counter() - t0
     result, stitch_s = _stitch(context, q, options)
-    return Plan(result.path if result.success else None, sample_s, stitch_s, time.perf_counter() - t0,
+    return Plan(result.final if result.success else None, sample_s, stitch_s, time.perf_counter() - t0,
                 result.failure, result)
 
 

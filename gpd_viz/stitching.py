@@ -6,7 +6,9 @@ each checked densely by the exact checker. Where a segment collides, the stitch
 target is the closest waypoint further along (toward the goal) on another
 candidate whose own window of the next ``window`` segments is free; RRT-Connect
 connects to it within a time bound, and the roll-out goes on along that
-candidate. The result is a list of labelled segments.
+candidate. The result is a list of labelled segments; given a sphere checker, the
+joined path is then smoothed (:func:`gpd_viz.smoothing.smooth`): its stitches are
+piecewise linear, and each corner is a jerk spike.
 
 :func:`stitch_steps` is a generator of records (window checks, stitch attempts,
 segments) for the app and the recorder; :func:`stitch` consumes it.
@@ -19,8 +21,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .collision import ExactChecker
+from .collision import ExactChecker, SphereChecker
 from .ompl_planner import plan
+from .smoothing import smooth
 
 
 @dataclass(frozen=True)
@@ -49,6 +52,13 @@ class StitchAttempt:
     failure: str | None = None
 
 
+@dataclass(frozen=True)
+class Smoothed:
+    path: np.ndarray | None  # (H, 7) the free polynomial near the stitched path; None if no degree was free
+    degree: int | None
+    time_s: float
+
+
 @dataclass
 class StitchResult:
     success: bool
@@ -57,17 +67,27 @@ class StitchResult:
     attempts: list[StitchAttempt] = field(default_factory=list)
     failure: str | None = None
     time_s: float = 0.0
+    smoothed: Smoothed | None = None
 
     @property
     def path(self) -> np.ndarray:
-        """The whole path (K, 7): segments joined, shared endpoints once."""
+        """The stitched path (K, 7): segments joined, shared endpoints once."""
         parts = [s.path if k == 0 else s.path[1:] for k, s in enumerate(self.segments)]
         return np.concatenate(parts) if parts else np.zeros((0, 7))
 
+    @property
+    def final(self) -> np.ndarray:
+        """The path to execute: the smoothed one when smoothing found a free polynomial, else :attr:`path`."""
+        if self.smoothed is not None and self.smoothed.path is not None:
+            return self.smoothed.path
+        return self.path
+
 
 def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, window: int = 3,
-                 local_time: float = 0.3, max_attempts: int = 4, seed: int = 0, time_limit: float = 5.0):
-    """Yield WindowCheck, StitchAttempt and Segment records; return a StitchResult (StopIteration.value)."""
+                 local_time: float = 0.3, max_attempts: int = 4, seed: int = 0, time_limit: float = 5.0,
+                 spheres: SphereChecker | None = None):
+    """Yield WindowCheck, StitchAttempt and Segment records, then (with ``spheres``, on success) one
+    Smoothed record; return a StitchResult (StopIteration.value)."""
     t0 = time.perf_counter()
     candidates = np.asarray(candidates, dtype=np.float64)
     m, h, _ = candidates.shape
@@ -136,6 +156,12 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
             result.segments.append(seg)
             yield seg
         result.success = True
+        if spheres is not None:
+            t_smooth = time.perf_counter()
+            fit = smooth(checker, spheres, result.path)
+            result.smoothed = Smoothed(fit.waypoints if fit else None, fit.alpha.shape[-1] - 1 if fit else None,
+                                       time.perf_counter() - t_smooth)
+            yield result.smoothed
     result.time_s = time.perf_counter() - t0
     return result
 

@@ -1,9 +1,9 @@
 import numpy as np
 
 from gpd_viz.collision import ExactChecker
-from gpd_viz.data.expert import resample
 from gpd_viz.ompl_planner import plan
 from gpd_viz.robot import READY
+from gpd_viz.smoothing import resample
 from gpd_viz.stitching import Segment, StitchAttempt, WindowCheck, stitch, stitch_steps
 from test_ompl_planner import GOAL, wall_scene
 

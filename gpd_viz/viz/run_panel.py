@@ -201,6 +201,8 @@ class RunPanel:
                 self.controls.event.value = len(trace.events) - 1
                 verdict = (f"**Stitched:** {len(result.segments)} segments, {len(result.path)} waypoints"
                            if result.success else f"**Stitching failed:** {result.failure}")
+                if result.smoothed is not None and result.smoothed.degree is not None:
+                    verdict += f", smoothed to a degree-{result.smoothed.degree} polynomial"
                 self._message(f"{verdict} ({result.time_s:.1f} s). Step through the events below; **Play** "
                               f"animates the {'stitched path' if result.success else 'best sample'}.")
 

@@ -3,7 +3,8 @@
 :class:`StitchTrace` consumes the records of :func:`gpd_viz.planners.stitch_stream`
 one at a time (so the view can redraw while RRT-Connect works) and keeps, in hand
 positions: the colliding windows (red), the RRT-Connect stitches (yellow) and, once
-the stream returns, the final path (green).
+the stream returns, the final path (green: the smoothed polynomial when smoothing
+found one).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import numpy as np
 import torch
 
 from ..planners import Context
-from ..stitching import Segment, StitchAttempt, StitchResult, WindowCheck
+from ..stitching import Segment, Smoothed, StitchAttempt, StitchResult, WindowCheck
 from .history import hand_positions
 
 
@@ -65,11 +66,15 @@ class StitchTrace:
             else:
                 text = f"candidate {record.candidate}, waypoints {record.first}..{record.last}"
             self._event(text, record.path[-1])
+        elif isinstance(record, Smoothed):
+            text = (f"smoothed: a free degree-{record.degree} polynomial ({record.degree + 1} control points)"
+                    if record.path is not None else "no free polynomial near the stitched path: kept as stitched")
+            self._event(f"{text}, {record.time_s:.2f} s", self.candidates[0, -1])
 
     def finish(self, result: StitchResult) -> None:
         self.result = result
         if result.success:
-            self.final = result.path
+            self.final = result.final
             self.final_hands = hand_positions(self.context, torch.as_tensor(self.final))
             self._event(f"success: {len(result.segments)} segments, {len(self.final)} waypoints, "
                         f"{result.time_s:.2f} s", self.final[-1])
