@@ -1,5 +1,9 @@
-"""Unguided prior (PD) on held-out problems: share of collision-free samples, and jerk
-of the samples against the expert data.
+"""Unguided prior on held-out problems: share of collision-free samples, and jerk of the
+samples against the expert data. Works for both spaces (PD with the polynomial model,
+the waypoint baseline's prior with checkpoints/waypoint_panda.pt).
+
+Jerk: max |d^3 q / dt^3| over the 50 waypoints of a unit-duration trajectory, by third
+differences, for samples and expert waypoints alike.
 
     python tools/eval_prior.py [--checkpoint checkpoints/gpd_panda.pt] [--per-family 10] [--samples 32]
 """
@@ -15,13 +19,18 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from gpd_viz import bernstein  # noqa: E402
 from gpd_viz.collision import ExactChecker  # noqa: E402
-from gpd_viz.data.expert import max_jerk  # noqa: E402
 from gpd_viz.diffusion.checkpoint import load_checkpoint  # noqa: E402
 from gpd_viz.diffusion.prior import sample_prior  # noqa: E402
+from gpd_viz.diffusion.sampler import decode  # noqa: E402
 from gpd_viz.diffusion.schedule import cosine_schedule  # noqa: E402
 from gpd_viz.importers import load_problems  # noqa: E402
+
+
+def max_jerk(paths: np.ndarray) -> np.ndarray:
+    """(n, H, 7) waypoints over a unit duration -> (n,) max |third difference| / dt^3."""
+    dt = 1.0 / (paths.shape[1] - 1)
+    return np.abs(np.diff(paths, 3, axis=1)).max(axis=(1, 2)) / dt**3
 
 
 def main() -> None:
@@ -33,7 +42,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=32)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    model, config, norm, card = load_checkpoint(args.checkpoint, expected_space="polynomial")
+    model, config, norm, card = load_checkpoint(args.checkpoint)
     schedule = cosine_schedule(config.T)
     by_set: dict[str, list] = {}
     for p in load_problems(args.problems):
@@ -42,19 +51,20 @@ def main() -> None:
     for name, problems in sorted(by_set.items()):
         free = total = 0
         for k, p in enumerate(problems[: args.per_family]):
-            alpha = sample_prior(model, schedule, norm, args.samples, p.scene.start, p.scene.goal.joints,
-                                 torch.Generator().manual_seed(k))
+            x = sample_prior(model, schedule, norm, args.samples, p.scene.start, p.scene.goal.joints,
+                             torch.Generator().manual_seed(k))
+            paths = decode(x.double(), config.space).numpy()  # (n, H, 7)
             with ExactChecker(p.scene) as checker:
-                for a in alpha.double():
-                    free += checker.check_path(bernstein.decode(a).T.numpy()).valid
-                    sample_jerk.append(max_jerk(a.numpy()))
-            total += len(alpha)
+                free += sum(checker.check_path(q).valid for q in paths)
+            sample_jerk.append(max_jerk(paths))
+            total += len(paths)
         rows.append((name, free, total))
         print(f"{name:14s} collision-free samples: {free}/{total} ({free / total:.1%})")
-    expert = [max_jerk(a) for path in sorted(Path(args.data).glob("shard_*.npz"))[:20]
-              for a in np.load(path)["alpha"].astype(np.float64)]
+    sample_jerk = np.concatenate(sample_jerk)
+    expert = np.concatenate([max_jerk(np.load(path)["waypoints"].astype(np.float64))
+                             for path in sorted(Path(args.data).glob("shard_*.npz"))[:20]])
     print(f"all            collision-free samples: {sum(r[1] for r in rows)}/{sum(r[2] for r in rows)}")
-    print(f"max jerk (rad/s^3, unit duration): PD samples median {np.median(sample_jerk):.0f}, "
+    print(f"max jerk (rad/s^3, unit duration): {config.space} prior samples median {np.median(sample_jerk):.0f}, "
           f"expert data median {np.median(expert):.0f}")
     print(f"model: {card['data']['trajectories']} trajectories, {card['steps']} steps, loss {card['final_loss']:.4f}")
 
