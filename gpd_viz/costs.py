@@ -60,8 +60,9 @@ class Guide:
 # The paper's GPD-7G: 3 intersection-volume and 4 swept-volume guides, differently
 # parameterised, run on the same batch; GPD-1G is one well-tuned guide.
 PRESETS: dict[str, tuple[Guide, ...]] = {
-    # lambda = 0.1 per step: best of 0.04 / 0.1 / 0.2 / 0.4 / 0.8 on 24 held-out problems (README, "Tuning")
-    "1g": (Guide("swept-3cm", "swept", 0.03, scale=0.1),),
+    # lambda = 0.05 per step: best of 0.01 / 0.025 / 0.05 / 0.1 on 28 held-out problems with the shipped prior
+    # (README, "Tuning"); 0.1 was best with the first, weaker prior.
+    "1g": (Guide("swept-3cm", "swept", 0.03, scale=0.05),),
     "7g": (
         Guide("volume-1cm", "intersection", 0.01, scale=0.075),
         Guide("volume-3cm", "intersection", 0.03, scale=0.1),

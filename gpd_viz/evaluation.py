@@ -20,15 +20,14 @@ import math
 import numpy as np
 import torch
 
-from .smoothing import resample
 from .geometry import quaternion_xyzw_to_matrix
 from .planners import Context
 from .scene import JointGoal, PoseGoal
+from .smoothing import jerk  # noqa: F401 - defined beside the smoothing that minds it
 
 GOAL_JOINT_TOL = 0.01  # rad
 GOAL_POSITION_TOL = 0.01  # m
 GOAL_ANGLE_TOL = math.radians(15.0)
-JERK_WAYPOINTS = 50
 
 
 def judge(context: Context, path: np.ndarray | None) -> str | None:
@@ -75,9 +74,3 @@ def _angle(rotation: np.ndarray, quaternion_xyzw: np.ndarray) -> float:
 
 def path_length(path: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-
-
-def jerk(path: np.ndarray) -> float:
-    q = resample(np.asarray(path, dtype=np.float64), JERK_WAYPOINTS)
-    dt = 1.0 / (JERK_WAYPOINTS - 1)
-    return float(np.abs(np.diff(q, 3, axis=0)).max() / dt**3)

@@ -24,6 +24,7 @@ from . import bernstein
 from .collision import ExactChecker, SphereChecker
 
 SMOOTHING_DEGREES = (7, 11, 15)  # tried in turn: the lowest degree whose polynomial is free wins
+JERK_WAYPOINTS = 50
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,14 @@ def resample(path: np.ndarray, horizon: int = bernstein.HORIZON) -> np.ndarray:
         return np.repeat(path[:1], horizon, axis=0)
     targets = np.linspace(0.0, s[-1], horizon)
     return np.stack([np.interp(targets, s, path[:, j]) for j in range(path.shape[1])], axis=1)
+
+
+def jerk(path: np.ndarray) -> float:
+    """Max |d^3 q / dt^3| (rad/s^3) of ``path`` (K, 7) resampled by arc length to 50 waypoints over a unit
+    duration, by third differences: defined alike for smooth and piecewise-linear paths."""
+    q = resample(np.asarray(path, dtype=np.float64), JERK_WAYPOINTS)
+    dt = 1.0 / (JERK_WAYPOINTS - 1)
+    return float(np.abs(np.diff(q, 3, axis=0)).max() / dt**3)
 
 
 def repair(alpha: torch.Tensor, spheres: SphereChecker, clearance: float = 0.02, steps: int = 40,

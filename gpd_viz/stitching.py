@@ -6,9 +6,10 @@ each checked densely by the exact checker. Where a segment collides, the stitch
 target is the closest waypoint further along (toward the goal) on another
 candidate whose own window of the next ``window`` segments is free; RRT-Connect
 connects to it within a time bound, and the roll-out goes on along that
-candidate. The result is a list of labelled segments; given a sphere checker, the
-joined path is then smoothed (:func:`gpd_viz.smoothing.smooth`): its stitches are
-piecewise linear, and each corner is a jerk spike.
+candidate. The result is a list of labelled segments; given a sphere checker, a
+path with stitches is then smoothed (:func:`gpd_viz.smoothing.smooth`): the stitches
+are piecewise linear, and each corner is a jerk spike. The free polynomial replaces
+the path only if it is less jerky.
 
 :func:`stitch_steps` is a generator of records (window checks, stitch attempts,
 segments) for the app and the recorder; :func:`stitch` consumes it.
@@ -23,7 +24,7 @@ import numpy as np
 
 from .collision import ExactChecker, SphereChecker
 from .ompl_planner import plan
-from .smoothing import smooth
+from .smoothing import jerk, smooth
 
 
 @dataclass(frozen=True)
@@ -54,8 +55,9 @@ class StitchAttempt:
 
 @dataclass(frozen=True)
 class Smoothed:
-    path: np.ndarray | None  # (H, 7) the free polynomial near the stitched path; None if no degree was free
-    degree: int | None
+    path: np.ndarray | None  # (H, 7) the free polynomial that replaces the stitched path, or None (kept)
+    degree: int | None  # of that polynomial
+    jerk: tuple[float, float | None]  # rad/s^3 of the stitched path and of the free polynomial (None: none)
     time_s: float
 
 
@@ -86,8 +88,8 @@ class StitchResult:
 def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, window: int = 3,
                  local_time: float = 0.3, max_attempts: int = 4, seed: int = 0, time_limit: float = 5.0,
                  spheres: SphereChecker | None = None):
-    """Yield WindowCheck, StitchAttempt and Segment records, then (with ``spheres``, on success) one
-    Smoothed record; return a StitchResult (StopIteration.value)."""
+    """Yield WindowCheck, StitchAttempt and Segment records, then (with ``spheres``, on success with at
+    least one stitch) one Smoothed record; return a StitchResult (StopIteration.value)."""
     t0 = time.perf_counter()
     candidates = np.asarray(candidates, dtype=np.float64)
     m, h, _ = candidates.shape
@@ -156,14 +158,22 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
             result.segments.append(seg)
             yield seg
         result.success = True
-        if spheres is not None:
-            t_smooth = time.perf_counter()
-            fit = smooth(checker, spheres, result.path)
-            result.smoothed = Smoothed(fit.waypoints if fit else None, fit.alpha.shape[-1] - 1 if fit else None,
-                                       time.perf_counter() - t_smooth)
+        if spheres is not None and any(seg.kind == "stitch" for seg in result.segments):
+            result.smoothed = _smoothed(checker, spheres, result.path)
             yield result.smoothed
     result.time_s = time.perf_counter() - t0
     return result
+
+
+def _smoothed(checker: ExactChecker, spheres: SphereChecker, path: np.ndarray) -> Smoothed:
+    """The free polynomial near ``path`` if it is less jerky than the path (not always: a long path refitted
+    at uniform arc length can bend more than the candidates it joins)."""
+    t0 = time.perf_counter()
+    fit = smooth(checker, spheres, path)
+    before, after = jerk(path), jerk(fit.waypoints) if fit else None
+    keep = after is not None and after < before
+    return Smoothed(fit.waypoints if keep else None, fit.alpha.shape[-1] - 1 if keep else None, (before, after),
+                    time.perf_counter() - t0)
 
 
 def run_to_end(records):

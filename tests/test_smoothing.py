@@ -6,11 +6,10 @@ import torch
 from conftest import SCENES
 from gpd_viz import bernstein
 from gpd_viz.collision import ExactChecker, SphereChecker
-from gpd_viz.evaluation import jerk
 from gpd_viz.ompl_planner import plan
 from gpd_viz.robot import READY, Robot
 from gpd_viz.scene import load_scene
-from gpd_viz.smoothing import SMOOTHING_DEGREES, fit_path, repair, resample
+from gpd_viz.smoothing import SMOOTHING_DEGREES, fit_path, jerk, repair, resample
 from gpd_viz.stitching import Smoothed, StitchResult, stitch_steps
 from test_ompl_planner import GOAL, wall_scene
 
@@ -71,5 +70,9 @@ def test_stitched_path_is_smoothed_into_a_free_polynomial_with_less_jerk():
         assert final.shape == (50, 7) and checker.check_path(final).valid
         assert np.allclose(final[0], READY) and np.allclose(final[-1], GOAL)
         assert jerk(final) < 0.7 * jerk(result.path)  # the stitch's corners are gone
-    unsmoothed = StitchResult(True, smoothed=Smoothed(None, None, 0.0))
+        assert result.smoothed.jerk == (jerk(result.path), jerk(final))
+        # a free candidate needs no stitch, and is not smoothed
+        alone = stitch_steps(checker, detour[None], np.zeros(1), spheres=spheres)
+        assert not any(isinstance(r, Smoothed) for r in alone)
+    unsmoothed = StitchResult(True, smoothed=Smoothed(None, None, (100.0, 200.0), 0.0))
     assert unsmoothed.final.shape == (0, 7)  # no free polynomial: the stitched path (here: no segments)

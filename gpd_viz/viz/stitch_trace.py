@@ -67,8 +67,13 @@ class StitchTrace:
                 text = f"candidate {record.candidate}, waypoints {record.first}..{record.last}"
             self._event(text, record.path[-1])
         elif isinstance(record, Smoothed):
-            text = (f"smoothed: a free degree-{record.degree} polynomial ({record.degree + 1} control points)"
-                    if record.path is not None else "no free polynomial near the stitched path: kept as stitched")
+            before, after = record.jerk
+            if record.path is not None:
+                text = f"smoothed: a free degree-{record.degree} polynomial, jerk {before:.0f} -> {after:.0f} rad/s³"
+            elif after is None:
+                text = "no free polynomial near the stitched path: kept as stitched"
+            else:
+                text = f"kept as stitched: the free polynomial is jerkier ({after:.0f} vs {before:.0f} rad/s³)"
             self._event(f"{text}, {record.time_s:.2f} s", self.candidates[0, -1])
 
     def finish(self, result: StitchResult) -> None:
