@@ -177,22 +177,34 @@ def _best(context: Context, q: torch.Tensor) -> np.ndarray:
     return q[int(selection_cost(context, q).argmin())].double().cpu().numpy()
 
 
-def stitch_candidates(steps: list[Step]) -> torch.Tensor:
-    """(M, H, 7): the samples of the last :data:`STITCH_LAST_STEPS` records of a step stream, all guides."""
-    return torch.cat([s.q.flatten(0, 1) for s in steps if s.t < STITCH_LAST_STEPS])
+def stitch_candidates(steps: list[Step]) -> tuple[torch.Tensor, torch.Tensor]:
+    """The samples of the last :data:`STITCH_LAST_STEPS` records of a step stream, all guides: (M, H, 7),
+    and (M,) True for those of the final step."""
+    kept = [s for s in steps if s.t < STITCH_LAST_STEPS]
+    final = torch.cat([torch.full((s.q.shape[0] * s.q.shape[1],), s is kept[-1]) for s in kept])
+    return torch.cat([s.q.flatten(0, 1) for s in kept]), final
 
 
-def stitch_stream(context: Context, candidates: torch.Tensor, options: Options = Options()):
+def stitch_stream(context: Context, candidates: torch.Tensor, options: Options = Options(),
+                  final: torch.Tensor | None = None):
     """The stitching records (window checks, attempts, segments) over candidates (M, H, 7), ranked by
-    :func:`selection_cost`; the generator returns the :class:`StitchResult`."""
-    costs = selection_cost(context, candidates).cpu().numpy()
+    :func:`selection_cost`; the generator returns the :class:`StitchResult`.
+
+    With ``final`` (M,) bool, the roll-out starts from the best final sample: the earlier steps' samples
+    still carry noise (jerk), so they serve as stitch targets, and a free final sample is kept as it is.
+    """
+    costs = selection_cost(context, candidates)
+    if final is not None:
+        costs = torch.where(final.to(costs.device), costs, costs.max() + 1 + costs)
+    costs = costs.cpu().numpy()
     return stitch_steps(context.exact, candidates.double().cpu().numpy(), costs, seed=options.seed,
                         time_limit=options.stitch_time, spheres=context.spheres if options.smooth else None)
 
 
-def _stitch(context: Context, candidates: torch.Tensor, options: Options) -> tuple[StitchResult, float]:
+def _stitch(context: Context, candidates: torch.Tensor, options: Options,
+            final: torch.Tensor | None = None) -> tuple[StitchResult, float]:
     t0 = time.perf_counter()
-    result = run_to_end(stitch_stream(context, candidates, options))
+    result = run_to_end(stitch_stream(context, candidates, options, final))
     return result, time.perf_counter() - t0
 
 
@@ -204,7 +216,8 @@ def _run_diffusion(planner: Planner, with_stitching: bool) -> Callable[[Context,
         if not with_stitching:
             path = _best(context, kept[-1].q.flatten(0, 1))
             return Plan(path, denoise, 0.0, time.perf_counter() - t0)
-        result, stitch_s = _stitch(context, stitch_candidates(kept), options)
+        candidates, final = stitch_candidates(kept)
+        result, stitch_s = _stitch(context, candidates, options, final)
         return Plan(result.final if result.success else None, denoise, stitch_s, time.perf_counter() - t0,
                     result.failure, result)
     return run

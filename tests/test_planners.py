@@ -42,9 +42,20 @@ def test_stitching_candidates_are_the_last_five_steps(tabletop):
     _, context = tabletop
     steps = list(diffusion_steps(PLANNERS["gpd-7g"], context, FAST))
     assert [s.t for s in steps] == list(range(64, -1, -1))
-    candidates = stitch_candidates(steps)
+    candidates, final = stitch_candidates(steps)
     assert candidates.shape == (5 * 7 * 4, 50, 7)
     assert torch.equal(candidates[-28:], steps[-1].q.flatten(0, 1))
+    assert final.tolist() == [False] * (4 * 28) + [True] * 28
+
+
+def test_gpds_keeps_a_free_gpd_answer_as_it_is(tabletop):
+    """The roll-out starts from the best final sample: when gpd's answer is free, gpds returns it unchanged
+    (not a noisier sample of an earlier step that happens to cost less)."""
+    _, context = tabletop
+    gpd, gpds = PLANNERS["gpd"].run(context, FAST), PLANNERS["gpds"].run(context, FAST)
+    assert judge(context, gpd.path) is None  # this problem's gpd answer is free
+    assert [s.kind for s in gpds.stitching.segments] == ["candidate"]
+    assert np.array_equal(gpds.path, gpd.path)
 
 
 def test_guidance_scale_zero_is_the_prior(tabletop):

@@ -44,9 +44,9 @@ def record(scene_path: Path, out: Path, planner: str = "gpd", options: Options =
             frame = frame_from_step(context, step)
             recorder.log_step(frame)
             steps.append(step)
-        candidates = stitch_candidates(steps)
+        candidates, final = stitch_candidates(steps)
         trace = StitchTrace(context, candidates.double().cpu().numpy())
-        records = stitch_stream(context, candidates, options)
+        records = stitch_stream(context, candidates, options, final)
         while True:
             try:
                 trace.add(next(records))

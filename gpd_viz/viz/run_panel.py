@@ -186,7 +186,7 @@ class RunPanel:
                 self._message("Busy: wait for the current stitching to finish.")
                 return
             context, options = self._context, self._run_options
-            candidates = stitch_candidates(history.steps)
+            candidates, final = stitch_candidates(history.steps)
             trace = StitchTrace(context, candidates.double().cpu().numpy())
             self._trace = trace
             self._message(f"Stitching {len(candidates)} candidates...")
@@ -206,7 +206,7 @@ class RunPanel:
                 self._message(f"{verdict} ({result.time_s:.1f} s). Step through the events below; **Play** "
                               f"animates the {'stitched path' if result.success else 'best sample'}.")
 
-            self._worker = Worker(lambda: stitch_stream(context, candidates, options), on_record, on_done,
+            self._worker = Worker(lambda: stitch_stream(context, candidates, options, final), on_record, on_done,
                                   self._failed("Stitching")).start()
 
     def _show_events(self, trace: StitchTrace) -> None:
