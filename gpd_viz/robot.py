@@ -339,7 +339,6 @@ class Robot:
         Damped least squares, dq = J^T (J J^T + lambda I)^-1 e, steps clamped to 0.5 rad
         and the result to the joint limits. Returns q (M, K, 7) and converged (M, K).
         """
-
         opts = dict(dtype=self.dtype, device=self.device)
         m = positions.shape[0]
         given = torch.zeros(m, 0, 7, **opts) if seeds is None else seeds.to(**opts)

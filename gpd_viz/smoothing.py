@@ -46,12 +46,16 @@ def resample(path: np.ndarray, horizon: int = bernstein.HORIZON) -> np.ndarray:
     return np.stack([np.interp(targets, s, path[:, j]) for j in range(path.shape[1])], axis=1)
 
 
+def waypoint_jerk(q: np.ndarray) -> np.ndarray:
+    """Max |d^3 q / dt^3| (rad/s^3) by third differences of waypoints (..., H, 7) over a unit duration -> (...)."""
+    dt = 1.0 / (q.shape[-2] - 1)
+    return np.abs(np.diff(q, 3, axis=-2)).max(axis=(-2, -1)) / dt**3
+
+
 def jerk(path: np.ndarray) -> float:
-    """Max |d^3 q / dt^3| (rad/s^3) of ``path`` (K, 7) resampled by arc length to 50 waypoints over a unit
-    duration, by third differences: defined alike for smooth and piecewise-linear paths."""
-    q = resample(np.asarray(path, dtype=np.float64), JERK_WAYPOINTS)
-    dt = 1.0 / (JERK_WAYPOINTS - 1)
-    return float(np.abs(np.diff(q, 3, axis=0)).max() / dt**3)
+    """:func:`waypoint_jerk` of ``path`` (K, 7) resampled by arc length to 50 waypoints: defined alike for
+    smooth and piecewise-linear paths."""
+    return float(waypoint_jerk(resample(np.asarray(path, dtype=np.float64), JERK_WAYPOINTS)))
 
 
 def repair(alpha: torch.Tensor, spheres: SphereChecker, clearance: float = 0.02, steps: int = 40,

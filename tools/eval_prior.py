@@ -23,14 +23,9 @@ from gpd_viz.collision import ExactChecker  # noqa: E402
 from gpd_viz.diffusion.checkpoint import load_checkpoint  # noqa: E402
 from gpd_viz.diffusion.prior import sample_prior  # noqa: E402
 from gpd_viz.diffusion.sampler import decode  # noqa: E402
+from gpd_viz.smoothing import waypoint_jerk  # noqa: E402
 from gpd_viz.diffusion.schedule import cosine_schedule  # noqa: E402
 from gpd_viz.importers import load_problems  # noqa: E402
-
-
-def max_jerk(paths: np.ndarray) -> np.ndarray:
-    """(n, H, 7) waypoints over a unit duration -> (n,) max |third difference| / dt^3."""
-    dt = 1.0 / (paths.shape[1] - 1)
-    return np.abs(np.diff(paths, 3, axis=1)).max(axis=(1, 2)) / dt**3
 
 
 def main() -> None:
@@ -56,12 +51,12 @@ def main() -> None:
             paths = decode(x.double(), config.space).numpy()  # (n, H, 7)
             with ExactChecker(p.scene) as checker:
                 free += sum(checker.check_path(q).valid for q in paths)
-            sample_jerk.append(max_jerk(paths))
+            sample_jerk.append(waypoint_jerk(paths))
             total += len(paths)
         rows.append((name, free, total))
         print(f"{name:14s} collision-free samples: {free}/{total} ({free / total:.1%})")
     sample_jerk = np.concatenate(sample_jerk)
-    expert = np.concatenate([max_jerk(np.load(path)["waypoints"].astype(np.float64))
+    expert = np.concatenate([waypoint_jerk(np.load(path)["waypoints"].astype(np.float64))
                              for path in sorted(Path(args.data).glob("shard_*.npz"))[:20]])
     print(f"all            collision-free samples: {sum(r[1] for r in rows)}/{sum(r[2] for r in rows)}")
     print(f"max jerk (rad/s^3, unit duration): {config.space} prior samples median {np.median(sample_jerk):.0f}, "
