@@ -22,6 +22,12 @@ serves all guides of a GPD-nG run.
 Broad phases keep this fast without changing a value: a term is evaluated only where
 a lower bound on its distance (each link's anchor sphere, :class:`gpd_viz.robot.Robot`)
 allows it to be non-zero, so most sphere/obstacle points and sphere pairs are skipped.
+
+Two implementations compute the same values. :func:`guide_costs` and
+:func:`guide_costs_and_collisions` are eager PyTorch, differentiable by autograd, on any
+device: the reference. :func:`guide_costs_and_gradient`, which the planner calls, returns
+the costs with their gradient; on the CPU it runs the compiled kernel of
+:mod:`gpd_viz.cost_kernel` (about 20x faster), elsewhere the reference and autograd.
 """
 
 from __future__ import annotations
@@ -30,7 +36,8 @@ from dataclasses import dataclass
 
 import torch
 
-from .collision import SphereChecker
+from . import cost_kernel
+from .collision import BROAD_SLACK, SphereChecker
 from .geometry import signed_distance
 
 
@@ -96,6 +103,47 @@ def guide_costs_and_collisions(checker: SphereChecker, guides: tuple[Guide, ...]
     return _costs(checker, guides, q, with_collisions=True)
 
 
+def guide_costs_and_gradient(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor,
+                             with_grad: bool = True
+                             ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
+    """The terms of :func:`guide_costs_and_collisions`, the colliding flags (G, N) and, with ``with_grad``,
+    the gradient of each trajectory's total cost with respect to its waypoints, d total / d q (G, N, H, 7).
+    Nothing is differentiable: the gradient is computed, not recorded."""
+    _check_shape(guides, q)
+    if q.device.type == "cpu":
+        return cost_kernel.run(checker, guides, q, with_grad, SELF_CLEARANCE, SELF_STRIDE, LIMIT_MARGIN,
+                               BROAD_SLACK)
+    return reference_costs_and_gradient(checker, guides, q, with_grad)
+
+
+def reference_costs_and_gradient(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor,
+                                 with_grad: bool = True
+                                 ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
+    """:func:`guide_costs_and_gradient` by the eager implementation and autograd, on any device."""
+    q = q.detach().requires_grad_(with_grad)
+    with torch.set_grad_enabled(with_grad):
+        terms, colliding = _costs(checker, guides, q, with_collisions=True)
+        grad = torch.autograd.grad(terms["total"].sum(), q)[0] if with_grad else None
+    return {k: v.detach() for k, v in terms.items()}, colliding, grad
+
+
+def warm_up() -> None:
+    """Compile the CPU kernel, or load it from Numba's disk cache: about 25 s the first time after an
+    install, under 1 s afterwards. A server calls this at start-up so that the first run does not wait."""
+    from .robot import READY, Robot
+    from .scene import Box, JointGoal, Scene
+
+    scene = Scene("warm-up", (Box("box", (0.5, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0), (0.1, 0.1, 0.1)),), READY,
+                  JointGoal(READY))
+    q = torch.tensor(READY).expand(1, 1, 2, 7)
+    guide_costs_and_gradient(SphereChecker(scene, Robot()), PRESETS["1g"], q)
+
+
+def _check_shape(guides: tuple[Guide, ...], q: torch.Tensor) -> None:
+    if q.ndim != 4 or q.shape[0] != len(guides) or q.shape[-1] != 7:
+        raise ValueError(f"expected q of shape ({len(guides)}, N, H, 7) for {len(guides)} guides, got {tuple(q.shape)}")
+
+
 def _penetration(shapes, points: torch.Tensor, reach: torch.Tensor, clearance: torch.Tensor,
                  candidates: torch.Tensor) -> torch.Tensor:
     """sum_{h, s, o} relu(clearance - (d_o(points) - reach))^2 per (guide, sample), evaluated only where
@@ -113,8 +161,7 @@ def _penetration(shapes, points: torch.Tensor, reach: torch.Tensor, clearance: t
 
 def _costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, with_collisions: bool
            ) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
-    if q.ndim != 4 or q.shape[0] != len(guides) or q.shape[-1] != 7:
-        raise ValueError(f"expected q of shape ({len(guides)}, N, H, 7) for {len(guides)} guides, got {tuple(q.shape)}")
+    _check_shape(guides, q)
     robot = checker.robot
     g, n = q.shape[:2]
     centers = robot.spheres(q)  # (G, N, H, S, 3)

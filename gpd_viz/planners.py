@@ -32,7 +32,7 @@ import torch
 
 from . import bernstein
 from .collision import ExactChecker, SphereChecker
-from .costs import PRESETS, Guide, guide_costs
+from .costs import PRESETS, Guide, guide_costs_and_gradient
 from .diffusion.checkpoint import load_checkpoint
 from .diffusion.sampler import Step, guided_steps
 from .diffusion.schedule import cosine_schedule, respaced
@@ -169,8 +169,8 @@ def diffusion_steps(planner: Planner, context: Context, options: Options = Optio
 
 def selection_cost(context: Context, q: torch.Tensor) -> torch.Tensor:
     """(M, H, 7) -> (M,) the common ranking cost of candidate trajectories."""
-    with torch.no_grad():
-        return guide_costs(context.spheres, (SELECTION_GUIDE,), q[None].float())["total"][0]
+    terms, _, _ = guide_costs_and_gradient(context.spheres, (SELECTION_GUIDE,), q[None].float(), with_grad=False)
+    return terms["total"][0]
 
 
 def _best(context: Context, q: torch.Tensor) -> np.ndarray:

@@ -163,6 +163,11 @@ class Robot:
             link_index += [self.link_names.index(a.link)] * len(box_centers)
             centers += box_centers
             radii += [box_radius] * len(box_centers)
+        # Spheres in runs of one link each (a held object's join its link's): :meth:`spheres` computes them
+        # link by link, in this order.
+        first = {link: k for k, link in reversed(list(enumerate(link_index)))}
+        order = sorted(range(len(link_index)), key=lambda k: first[link_index[k]])
+        link_index, centers, radii = ([v[k] for k in order] for v in (link_index, centers, radii))
         self.sphere_link = torch.tensor(link_index, dtype=torch.long, device=self.device)  # (S,)
         self.sphere_local = torch.tensor(centers, **opts)  # (S, 3) in the link frame
         self.sphere_radii = torch.tensor(radii, **opts)  # (S,)

@@ -32,6 +32,17 @@ def test_box_spheres_cover_the_box():
     assert len(centers) == 1 * 3 * 7  # cells of at most the shortest edge
 
 
+def test_held_spheres_line_up_with_their_links_and_radii():
+    """Robot.spheres lists the held object's centres where sphere_link, sphere_local and sphere_radii do."""
+    robot = Robot(dtype=torch.float64, attached=scene_holding(0.3).robot.attached)
+    q = torch.tensor(READY, dtype=torch.float64) + 0.2
+    links = robot.link_transforms(q)
+    expected = torch.stack([links[k, :3, :3] @ local + links[k, :3, 3]
+                            for k, local in zip(robot.sphere_link.tolist(), robot.sphere_local)])
+    assert torch.allclose(robot.spheres(q), expected, atol=1e-12)
+    assert (robot.sphere_radii == robot.sphere_radii.max()).sum() >= 1  # the rod's spheres are among them
+
+
 def test_a_long_held_rod_hits_the_floor_and_a_short_one_does_not():
     for length, hits in ((0.6, True), (0.1, False)):
         scene = scene_holding(length)

@@ -3,7 +3,9 @@ import torch
 
 from conftest import SCENES
 from gpd_viz.collision import SphereChecker
-from gpd_viz.costs import Guide, PRESETS
+from gpd_viz.costs import (PRESETS, Guide, guide_costs_and_collisions, guide_costs_and_gradient,
+                            reference_costs_and_gradient)
+from gpd_viz.diffusion import sampler
 from gpd_viz.diffusion.dataset import Normalisation
 from gpd_viz.diffusion.denoiser import ModelConfig, TemporalUNet
 from gpd_viz.diffusion.sampler import SamplerError, guided_steps
@@ -64,3 +66,40 @@ def test_colliding_agrees_with_the_sphere_checker(setup):
         assert torch.equal(s.colliding, checker.in_collision(s.q, self_collision=False).any(-1))
         with torch.no_grad():
             assert torch.equal(s.colliding, (checker.obstacle_distance(s.q) < 0).flatten(-2).any(-1).any(-1))
+
+
+def test_seeded_runs_reproduce(setup):
+    first, again = run(setup, PRESETS["7g"], seed=3), run(setup, PRESETS["7g"], seed=3)
+    assert all(torch.equal(a.x, b.x) and torch.equal(a.cost, b.cost) for a, b in zip(first, again))
+    assert not torch.equal(first[-1].x, run(setup, PRESETS["7g"], seed=4)[-1].x)
+
+
+def test_the_stream_with_the_compiled_costs_follows_the_eager_reference(setup, monkeypatch):
+    """Swapping the kernel for the eager costs + autograd changes the samples only by float rounding."""
+    fast = run(setup, PRESETS["7g"])
+    monkeypatch.setattr(sampler, "guide_costs_and_gradient", reference_costs_and_gradient)
+    eager = run(setup, PRESETS["7g"])
+    for a, b in zip(fast, eager):
+        assert torch.allclose(a.cost, b.cost, rtol=1e-3, atol=1e-6)
+        assert torch.equal(a.colliding, b.colliding)
+        assert (a.x - b.x).abs().max() < 1e-3
+    scale = eager[0].grad.flatten(2).norm(dim=-1)[..., None, None].clamp_min(1e-12)
+    assert ((fast[0].grad - eager[0].grad).abs() / scale).max() < 1e-4
+
+
+def test_unguided_steps_compute_costs_when_read(setup, monkeypatch):
+    checker = setup[1]
+    calls = []
+
+    def counted(*args, **kwargs):
+        calls.append(kwargs)
+        return guide_costs_and_gradient(*args, **kwargs)
+
+    monkeypatch.setattr(sampler, "guide_costs_and_gradient", counted)
+    steps = run(setup, PRESETS["1g"], guidance=False)
+    assert calls == []  # nothing computed for a sink that reads only the samples
+    last = steps[-1]
+    terms, colliding = guide_costs_and_collisions(checker, PRESETS["1g"], last.q)
+    assert torch.allclose(last.cost, terms["total"], rtol=1e-4, atol=1e-7)
+    assert torch.equal(last.colliding, colliding)
+    assert len(calls) == 1 and all(not c["with_grad"] for c in calls)  # once, and kept

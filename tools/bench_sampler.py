@@ -1,17 +1,21 @@
 """Denoising speed of the diffusion planners: the time to stream all T + 1 steps.
 
-    python tools/bench_sampler.py [--runs 5] [--problems 2] [--planners gpd,gpd-7g,pd] [--device cpu]
+    python tools/bench_sampler.py [--runs 3] [--heldout 6] [--mbm 8] [--planners gpd,gpd-7g,pd,waypoint]
+                                  [--reference 4] [--device cpu] [--threads 1]
 
-For each planner, over the first ``--problems`` held-out problems of each set and
-``--runs`` seeds: median and p90 of the denoising time (what ``Plan.time_denoise_s``
-measures), then the per-step breakdown:
+Problems: the first ``--heldout`` of each held-out family (scenes/heldout) and the first
+``--mbm`` of each MotionBenchMaker set (../shared/benchmarks, when present). For each
+planner and ``--runs`` seeds per problem: median and p90 of the denoising time (what
+``Plan.time_denoise_s`` measures), then the per-step breakdown, each timed in place:
 
-- UNet: the denoiser's forward passes, timed in place by module hooks;
-- FK + cost + backward: the guide costs (and the collision flags) of every recorded
-  step of one seed per problem, replayed with their gradient as the sampler computes them;
+- UNet: the denoiser's forward passes;
+- costs: the guide costs, collision flags and gradients (``guide_costs_and_gradient``:
+  the compiled kernel on the CPU); an unguided planner computes none unless a sink reads them;
 - rest: all else (the DDPM update, noise, normalisation, records).
 
-Set ``OMP_NUM_THREADS`` (default here: 1 thread) to compare like with like.
+Then the eager reference (``guide_costs_and_collisions`` + autograd) replayed on the
+recorded steps of one seed of the first ``--reference`` problems, per step, and its
+ratio to the kernel replayed on the same steps. Set ``--threads`` (default 1) to compare like with like.
 """
 
 from __future__ import annotations
@@ -25,13 +29,15 @@ from pathlib import Path
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
+BENCHMARKS = ROOT.parent / "shared" / "benchmarks" / "motionbenchmaker"
 sys.path.insert(0, str(ROOT))
-from gpd_viz.costs import PRESETS, guide_costs_and_collisions  # noqa: E402
-from gpd_viz.diffusion.sampler import decode  # noqa: E402
+import gpd_viz.diffusion.sampler as sampler  # noqa: E402
+from gpd_viz.costs import PRESETS, guide_costs_and_collisions, guide_costs_and_gradient  # noqa: E402
 from gpd_viz.importers import load_problems  # noqa: E402
 from gpd_viz.planners import PLANNERS, Context, Options, ProblemError, diffusion_steps, load_model  # noqa: E402
 
-SETS = ("dresser", "cubby", "tabletop")
+HELDOUT = ("cubby", "dresser", "merged_cubby", "tabletop")
+MBM = ("bookshelf_small_panda", "box_panda", "table_pick_panda")
 
 
 def sync(device: str) -> None:
@@ -39,38 +45,45 @@ def sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-class UNetTimer:
-    """Sums the wall time of a module's forward passes."""
+class Stopwatch:
+    """Sums wall time between begin() and end() calls."""
 
-    def __init__(self, net: torch.nn.Module, device: str):
-        self.total, self.calls, self._start, self.device = 0.0, 0, 0.0, device
-        self._hooks = [net.register_forward_pre_hook(self._begin), net.register_forward_hook(self._end)]
+    def __init__(self, device: str):
+        self.total, self.device, self._start = 0.0, device, 0.0
 
-    def _begin(self, *_) -> None:
+    def begin(self, *_) -> None:
         sync(self.device)
         self._start = time.perf_counter()
 
-    def _end(self, *_) -> None:
+    def end(self, *_) -> None:
         sync(self.device)
         self.total += time.perf_counter() - self._start
-        self.calls += 1
-
-    def close(self) -> None:
-        for hook in self._hooks:
-            hook.remove()
 
 
-def cost_time(context: Context, name: str, steps: list, device: str) -> float:
-    """Seconds for the guide costs, collision flags and gradients of every recorded step, as in the sampler."""
-    guides = PRESETS[PLANNERS[name].preset]
-    space = PLANNERS[name].space
+def timed_costs(watch: Stopwatch):
+    """``guide_costs_and_gradient`` that adds its time to ``watch``: the sampler's costs, timed in place."""
+    def costs(*args, **kwargs):
+        watch.begin()
+        try:
+            return guide_costs_and_gradient(*args, **kwargs)
+        finally:
+            watch.end()
+    return costs
+
+
+def replay(context: Context, name: str, steps: list, device: str, reference: bool) -> float:
+    """Seconds for the costs, flags and gradients of recorded steps, by the kernel or the eager reference."""
+    guides, space = PRESETS[PLANNERS[name].preset], PLANNERS[name].space
     sync(device)
     start = time.perf_counter()
     for step in steps:
         with_grad = PLANNERS[name].guidance and step.t > 0
+        if not reference:
+            guide_costs_and_gradient(context.spheres, guides, sampler.decode(step.x, space), with_grad)
+            continue
         x = step.x.clone().requires_grad_(with_grad)
         with torch.set_grad_enabled(with_grad):
-            terms, _ = guide_costs_and_collisions(context.spheres, guides, decode(x, space))
+            terms, _ = guide_costs_and_collisions(context.spheres, guides, sampler.decode(x, space))
             if with_grad:
                 torch.autograd.grad(terms["total"].sum(), x)
     sync(device)
@@ -81,50 +94,70 @@ def p90(values: list[float]) -> float:
     return statistics.quantiles(values, n=10)[-1] if len(values) > 1 else values[0]
 
 
+def problems(heldout: int, mbm: int) -> list:
+    found = [p for name in HELDOUT for p in load_problems(ROOT / "scenes" / "heldout" / name)[:heldout]]
+    if mbm and BENCHMARKS.exists():
+        found += [p for name in MBM for p in load_problems(BENCHMARKS / name)[:mbm]]
+    return found
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--runs", type=int, default=5, help="seeds per problem")
-    parser.add_argument("--problems", type=int, default=2, help="problems per held-out set")
-    parser.add_argument("--planners", default="gpd,gpd-7g,pd")
+    parser.add_argument("--runs", type=int, default=3, help="seeds per problem")
+    parser.add_argument("--heldout", type=int, default=6, help="problems per held-out family")
+    parser.add_argument("--mbm", type=int, default=8, help="problems per MotionBenchMaker set")
+    parser.add_argument("--planners", default="gpd,gpd-7g,pd,waypoint")
+    parser.add_argument("--reference", type=int, default=4, help="problems replayed with the eager reference")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
     contexts = []
-    for name in SETS:
-        for problem in load_problems(ROOT / "scenes" / "heldout" / name)[:args.problems]:
-            try:
-                contexts.append((problem, Context.build(problem.scene, device=args.device)))
-            except ProblemError:
-                continue
-    print(f"{len(contexts)} problems ({', '.join(SETS)}), {args.runs} seeds each, {args.device}, "
+    for problem in problems(args.heldout, args.mbm):
+        try:
+            contexts.append(Context.build(problem.scene, device=args.device))
+        except ProblemError:
+            continue
+    print(f"{len(contexts)} valid problems, {args.runs} seeds each, {args.device}, "
           f"{torch.get_num_threads()} thread(s)")
     for name in args.planners.split(","):
         planner = PLANNERS[name]
         net = load_model(planner.space, Options(device=args.device)).net
-        list(diffusion_steps(planner, contexts[0][1], Options(samples=4, device=args.device)))  # warm-up
-        totals, unet, costs, step_count = [], 0.0, 0.0, 0
-        timer = UNetTimer(net, args.device)
-        for _, context in contexts:
-            for seed in range(args.runs):
-                options = Options(seed=seed, device=args.device)
-                sync(args.device)
-                start = time.perf_counter()
-                steps = list(diffusion_steps(planner, context, options))
-                sync(args.device)
-                totals.append(time.perf_counter() - start)
-                step_count += len(steps)
-            costs += cost_time(context, name, steps, args.device) * args.runs  # one seed replayed per problem
-        timer.close()
-        unet = timer.total
+        list(diffusion_steps(planner, contexts[0], Options(samples=4, device=args.device)))  # warm-up
+        unet, costs = Stopwatch(args.device), Stopwatch(args.device)
+        hooks = [net.register_forward_pre_hook(unet.begin), net.register_forward_hook(unet.end)]
+        sampler.guide_costs_and_gradient = timed_costs(costs)
+        totals, step_count, kernel_s, reference_s, replayed_steps = [], 0, 0.0, 0.0, 0
+        try:
+            for k, context in enumerate(contexts):
+                for seed in range(args.runs):
+                    sync(args.device)
+                    start = time.perf_counter()
+                    steps = list(diffusion_steps(planner, context, Options(seed=seed, device=args.device)))
+                    sync(args.device)
+                    totals.append(time.perf_counter() - start)
+                    step_count += len(steps)
+                if k < args.reference:
+                    kernel_s += replay(context, name, steps, args.device, reference=False)
+                    reference_s += replay(context, name, steps, args.device, reference=True)
+                    replayed_steps += len(steps)
+        finally:
+            sampler.guide_costs_and_gradient = guide_costs_and_gradient
+            for hook in hooks:
+                hook.remove()
         per = 1e3 / step_count
-        rest = sum(totals) - unet - costs
+        rest = sum(totals) - unet.total - costs.total
+        replayed = 1e3 / max(replayed_steps, 1)  # per replayed step
         batch = len(PRESETS[planner.preset]) * Options().samples
-        print(f"{name:7s} ({batch} samples): median {statistics.median(totals):.3f} s, p90 {p90(totals):.3f} s "
-              f"over {len(totals)} runs | per step {sum(totals) * per:.2f} ms = UNet {unet * per:.2f} "
-              f"+ FK/cost/backward {costs * per:.2f} + rest {rest * per:.2f}")
-    for _, context in contexts:
+        line = (f"{name:8s} ({batch} samples): median {statistics.median(totals):.3f} s, p90 {p90(totals):.3f} s "
+                f"over {len(totals)} runs | per step {sum(totals) * per:.2f} ms = UNet {unet.total * per:.2f} "
+                f"+ costs {costs.total * per:.2f} + rest {rest * per:.2f}")
+        if replayed_steps:
+            line += (f" | replayed per step: kernel {kernel_s * replayed:.2f} ms, eager reference "
+                     f"{reference_s * replayed:.2f} ms ({reference_s / kernel_s:.1f}x)")
+        print(line)
+    for context in contexts:
         context.close()
 
 

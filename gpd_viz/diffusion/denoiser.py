@@ -20,11 +20,17 @@ Level i has ``base * mults[i]`` channels and each Down halves the length, so the
 length must be divisible by 2^(levels-1): 8 -> 4 -> 2 works as is for mults of
 length 3; 50 is padded to 52 internally (edge replication, so the padded end
 continues the goal rather than jumping to 0) and the output is cropped back to 50.
+
+``forward(x, t)`` is the reference, used for training. Sampling calls ``forward(x, t, fast=True)``
+(or ``inference()`` directly): :class:`FastUNet`, the same function for one step shared by the
+batch, without autograd; on one CPU thread about 4x faster for the polynomial model at 32 samples
+and 3x at 224, 1.2x for the waypoint model, whose longer convs are arithmetic-bound.
 """
 
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import asdict, dataclass, fields
 
 import torch
@@ -196,12 +202,21 @@ class TemporalUNet(nn.Module):
                 nn.ConvTranspose1d(w_out, w_out, 4, stride=2, padding=1) if i > 0 else nn.Identity(),
             ]))
         self.final = nn.Sequential(Conv1dBlock(widths[0], widths[0], k, g), nn.Conv1d(widths[0], c, 1))
+        self._fast: FastUNet | None = None  # inference()'s cache; a plain attribute, so not in state_dict
 
-    def forward(self, x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, t: torch.Tensor, fast: bool = False) -> torch.Tensor:
+        """eps for x (B, C, L) at steps t (B,); fast=True: through inference(), for sampling.
+
+        The fast path needs one step for the whole batch and no autograd; it goes through this
+        call rather than inference() directly so that forward hooks (step recorders, timers) still see it.
+        """
+        _check_input(self.config, x)
+        if fast:
+            step = int(t[0])
+            if not bool((t == step).all()):
+                raise ValueError("fast=True needs one integer step shared by the whole batch")
+            return self.inference()(x, step)
         length = x.shape[-1]
-        if x.shape[1:] != (self.config.channels, self.config.length):
-            raise ValueError(f"expected input (B, {self.config.channels}, {self.config.length}), "
-                             f"got {tuple(x.shape)}")
         if length != self.padded_length:
             x = F.pad(x, (0, self.padded_length - length), mode="replicate")  # (B, C, L_pad)
         emb = self.time_mlp(t)  # (B, time_dim), already through the blocks' Mish
@@ -216,6 +231,214 @@ class TemporalUNet(nn.Module):
             h = block2(block1(torch.cat([h, skips.pop()], dim=1), emb), emb)
             h = up(h)
         return self.final(h)[..., :length]  # (B, C, L)
+
+    def inference(self) -> FastUNet:
+        """The fast inference path for the current weights: built on first use, rebuilt once any weight
+        changes (optimiser step, load_state_dict, .to()); changes made through ``.data`` go unseen."""
+        if self._fast is None or not self._fast.is_current():
+            self._fast = FastUNet(self)
+        return self._fast
+
+
+def _check_input(config: ModelConfig, x: torch.Tensor) -> None:
+    if x.shape[1:] != (config.channels, config.length):
+        raise ValueError(f"expected input (B, {config.channels}, {config.length}), got {tuple(x.shape)}")
+
+
+# ----------------------------------------------------------------------------- fast inference
+#
+# On one CPU thread at the planner's batch sizes the reference forward is dominated by fixed
+# per-call costs, not arithmetic: ~180 nn.Module calls, the oneDNN conv kernel's ~50 us per call
+# whatever the size, and a time MLP and 14 projections recomputed for every sample although
+# sampling uses one step per batch. FastUNet removes these; the arithmetic is the same up to
+# float rounding. Its activations travel flattened, (B, C * L), the form its matrix products take.
+
+UNROLL_MAX = 1 << 16  # most entries of a conv's unrolled matrix (256 KB of float32); larger ones stay convs
+
+
+def _without_bias(conv: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tensor:
+    if isinstance(conv, nn.ConvTranspose1d):
+        return F.conv_transpose1d(x, conv.weight, None, conv.stride, conv.padding, conv.output_padding,
+                                  conv.groups, conv.dilation)
+    return F.conv1d(x, conv.weight, None, conv.stride, conv.padding, conv.dilation, conv.groups)
+
+
+def _centred(m: torch.Tensor, groups: int) -> torch.Tensor:
+    """m (..., O * L) less its mean over each group's run of (O / groups) * L entries."""
+    runs = m.unflatten(-1, (groups, -1))
+    return (runs - runs.mean(-1, keepdim=True)).flatten(-2)
+
+
+def _mish_add(z: torch.Tensor, addend: torch.Tensor | None, two: torch.Tensor) -> torch.Tensor:
+    """mish(z) + addend by Mish's formula, in place on its own temporaries.
+
+    ``two`` is 2 as a 0-dim tensor: a Python 2 would be wrapped and cast on every call (~3 us each).
+    """
+    e = z.clamp(max=20.0).exp_()
+    n = (e + two).mul_(e)
+    ratio = n.div_(n + two)
+    return ratio.mul_(z) if addend is None else torch.addcmul(addend, z, ratio)
+
+
+class _FastConv:
+    """A Conv1d or ConvTranspose1d of the UNet at its fixed input length, on flattened activations.
+
+    Where the unrolled matrix is small (the polynomial model's lengths 8, 4, 2), the conv is one
+    matrix product, conv(x).flatten(1) = x.flatten(1) @ matrix + bias, row i of the matrix being
+    the conv of the i-th unit input: a few us, where the conv kernel costs ~50 us. Otherwise
+    (waypoints) it is the conv module itself.
+    """
+
+    def __init__(self, conv: nn.Conv1d | nn.ConvTranspose1d, length: int):
+        w, self.conv, self.matrix, self.bias = conv.weight, conv, None, None
+        self.in_shape = (conv.in_channels, length)
+        probe = torch.zeros(1, *self.in_shape, dtype=w.dtype, device=w.device)
+        self.shape = tuple(_without_bias(conv, probe).shape[1:])  # (O, L_out)
+        inputs = math.prod(self.in_shape)
+        if inputs * math.prod(self.shape) <= UNROLL_MAX:
+            unit = torch.eye(inputs, dtype=w.dtype, device=w.device).view(inputs, *self.in_shape)
+            self.matrix = _without_bias(conv, unit).flatten(1)  # (C * L, O * L_out)
+            self.bias = conv.bias.repeat_interleave(self.shape[1])
+
+    def unflattened(self, x: torch.Tensor) -> torch.Tensor:
+        """The conv module's output (B, O, L_out) for flattened x; for convs not unrolled."""
+        return self.conv(x.view(-1, *self.in_shape))
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:  # (B, C * L) -> (B, O * L_out)
+        if self.matrix is None:
+            return self.unflattened(x).flatten(1)
+        return torch.addmm(self.bias, x, self.matrix)
+
+
+class _FastConvBlock:
+    """Conv1dBlock (conv -> GroupNorm -> Mish) at a fixed input length, plus an optional addend.
+
+    With an unrolled conv, GroupNorm is matrix products too (native GroupNorm is slow on short
+    rows): each group is a contiguous run of the flattened output, so the conv's matrix and bias
+    centred per run give zero group means, ``mean_square`` (eps as its bias) averages squares per
+    group, and ``spread`` takes the (B, groups) reciprocal std back to every entry, times gamma.
+    """
+
+    def __init__(self, block: Conv1dBlock, length: int):
+        conv, self.norm = block[0], block[1]
+        w, groups = conv.weight, self.norm.num_groups
+        self.conv = _FastConv(conv, length)
+        self.two = torch.tensor(2.0, dtype=w.dtype, device=w.device)
+        if self.conv.matrix is not None:
+            (channels, positions), run = self.conv.shape, math.prod(self.conv.shape) // groups
+            self.matrix, self.bias = _centred(self.conv.matrix, groups), _centred(self.conv.bias, groups)
+            member = F.one_hot(torch.arange(channels * positions, device=w.device) // run, groups).to(w.dtype)
+            self.mean_square = member / run  # (O * L, groups)
+            self.eps = torch.full((groups,), self.norm.eps, dtype=w.dtype, device=w.device)
+            self.spread = member.T * self.norm.weight.repeat_interleave(positions)  # (groups, O * L)
+            self.shift = self.norm.bias.repeat_interleave(positions)
+
+    def __call__(self, x: torch.Tensor, addend: torch.Tensor | None = None) -> torch.Tensor:
+        if self.conv.matrix is None:
+            return _mish_add(self.norm(self.conv.unflattened(x)).flatten(1), addend, self.two)
+        h = torch.addmm(self.bias, x, self.matrix)  # (B, O * L), zero group means
+        rstd = torch.addmm(self.eps, h * h, self.mean_square).rsqrt_()  # (B, groups)
+        return _mish_add(torch.addcmul(self.shift, h, rstd @ self.spread), addend, self.two)
+
+
+class _FastResidual:
+    """ResidualTemporalBlock at a fixed input length, with its time term kept per step (``add_step``)."""
+
+    def __init__(self, block: ResidualTemporalBlock, length: int):
+        self.block1 = _FastConvBlock(block.block1, length)
+        self.block2 = _FastConvBlock(block.block2, length)
+        self.skip = block.skip if isinstance(block.skip, nn.Identity) else _FastConv(block.skip, length)
+        self.time, self.length = block.time, length
+        self.rows: dict[int, torch.Tensor] = {}
+
+    def add_step(self, step: int, emb: torch.Tensor) -> None:
+        # (1, O * L): repeated along positions, so that adding it broadcasts over the batch only.
+        self.rows[step] = self.time(emb).repeat_interleave(self.length, dim=1)
+
+    def __call__(self, x: torch.Tensor, step: int) -> torch.Tensor:
+        return self.block2(self.block1(x, self.rows[step]), self.skip(x))
+
+
+def _fast_resample(module: nn.Module, length: int) -> tuple[nn.Module | _FastConv, int]:
+    """A Down / Up conv (nn.Identity at the ends, kept as is) and its output length."""
+    if isinstance(module, nn.Identity):
+        return module, length
+    conv = _FastConv(module, length)
+    return conv, conv.shape[1]
+
+
+class FastUNet:
+    """TemporalUNet's forward for sampling: eps for x (B, C, L) at one step shared by the batch.
+
+    Built for the weights as they are at construction, so a changed net needs a new one
+    (``TemporalUNet.inference()`` keeps one and rebuilds it when the weights change): convs on
+    short lengths as matrix products (_FastConv), GroupNorm there as matrix products
+    (_FastConvBlock), no module calls, and the time embedding with every block's projection of it
+    computed once per distinct step and kept. Inference only: it refuses
+    to run with autograd enabled, where it would silently cut the graph.
+    """
+
+    def __init__(self, net: TemporalUNet):
+        self.config, self.padded_length, self.time_mlp = net.config, net.padded_length, net.time_mlp
+        # Where each weight lives, read directly on every is_current(): net.parameters() walks the
+        # module tree (~250 us), a tenth of a forward pass.
+        self._slots = [(m._parameters, name) for m in net.modules() for name in m._parameters]
+        self._params = [slots[name] for slots, name in self._slots]
+        self._weights = self._versions(self._params)
+        with torch.no_grad():
+            self._build(net)
+
+    def _build(self, net: TemporalUNet) -> None:
+        length, self.downs, self.ups = net.padded_length, [], []
+        for block1, block2, down in net.downs:
+            down, out = _fast_resample(down, length)
+            self.downs.append((_FastResidual(block1, length), _FastResidual(block2, length), down))
+            length = out
+        self.mid = [_FastResidual(block, length) for block in net.mid]
+        for block1, block2, up in net.ups:
+            up, out = _fast_resample(up, length)
+            self.ups.append((_FastResidual(block1, length), _FastResidual(block2, length), up))
+            length = out
+        self.final = _FastConvBlock(net.final[0], length)
+        self.out = _FastConv(net.final[1], length)
+        self.residuals = [r for level in self.downs + self.ups for r in level[:2]] + self.mid
+        self.steps: set[int] = set()  # the steps whose time terms the residual blocks hold
+
+    @staticmethod
+    def _versions(params: list[torch.Tensor]) -> list[tuple[int, int]]:
+        return [(p.data_ptr(), p._version) for p in params]
+
+    def is_current(self) -> bool:
+        """Whether the net's weights are still the tensors it was built from, unchanged in place."""
+        params = [slots[name] for slots, name in self._slots]
+        return all(map(operator.is_, params, self._params)) and self._versions(params) == self._weights
+
+    def _add_step(self, step: int) -> None:
+        emb = self.time_mlp(torch.full((1,), step, device=self._params[0].device))
+        for block in self.residuals:
+            block.add_step(step, emb)
+        self.steps.add(step)
+
+    def __call__(self, x: torch.Tensor, step: int) -> torch.Tensor:
+        if torch.is_grad_enabled():
+            raise RuntimeError("FastUNet is for inference: call it under torch.no_grad() or torch.inference_mode()")
+        _check_input(self.config, x)
+        if step not in self.steps:
+            self._add_step(step)
+        length = x.shape[-1]
+        if length != self.padded_length:
+            x = F.pad(x, (0, self.padded_length - length), mode="replicate")  # (B, C, L_pad)
+        h, skips = x.flatten(1), []
+        for block1, block2, down in self.downs:
+            h = block2(block1(h, step), step)
+            skips.append(h)
+            h = down(h)
+        for block in self.mid:
+            h = block(h, step)
+        for block1, block2, up in self.ups:
+            h = block2(block1(torch.cat([h, skips.pop()], dim=1), step), step)
+            h = up(h)
+        return self.out(self.final(h)).view(-1, *self.out.shape)[..., :length]  # (B, C, L)
 
 
 def parameter_count(model: nn.Module) -> int:

@@ -18,14 +18,13 @@ sampler imports none of them.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
 
 import torch
 
 from .. import bernstein
 from ..collision import SphereChecker
-from ..costs import Guide, guide_costs_and_collisions
+from ..costs import Guide, guide_costs_and_gradient
 from .dataset import Normalisation
 from .denoiser import TemporalUNet
 from .prior import denoise_step, fix_endpoints
@@ -36,22 +35,59 @@ class SamplerError(RuntimeError):
     """Non-finite values appeared during sampling."""
 
 
-@dataclass(frozen=True)
 class Step:
-    t: int  # T .. 0; the record at t holds the state x_t
-    x: torch.Tensor  # (G, N, 7, L) radians: control points (polynomial) or waypoints (waypoint)
-    q: torch.Tensor  # (G, N, H, 7) decoded waypoints
-    cost: torch.Tensor  # (G, N) each guide's total cost on its samples
-    terms: dict[str, torch.Tensor]  # (G, N) cost terms: collision, limits, self
-    grad: torch.Tensor  # (G, N, 7, L) d cost / d x in radians (zero at t = 0)
-    update: torch.Tensor  # (G, N, 7, L) the guidance step applied to the mean, radians
-    colliding: torch.Tensor  # (G, N) bool: some waypoint in collision under the sphere model
+    """One record of the stream: the state at step t and what the guides made of it.
+
+    The costs of an unguided step are computed when a sink first reads them (``cost``, ``terms``,
+    ``colliding``), so a sink that keeps only the last steps pays for no others.
+    """
+
+    def __init__(self, t: int, x: torch.Tensor, q: torch.Tensor, grad: torch.Tensor, update: torch.Tensor,
+                 evaluate: Callable[[], tuple[dict[str, torch.Tensor], torch.Tensor]]):
+        self.t = t  # T .. 0; the record at t holds the state x_t
+        self.x = x  # (G, N, 7, L) radians: control points (polynomial) or waypoints (waypoint)
+        self.q = q  # (G, N, H, 7) decoded waypoints
+        self.grad = grad  # (G, N, 7, L) d cost / d x in radians (zero at t = 0 and without guidance)
+        self.update = update  # (G, N, 7, L) the guidance step applied to the mean, radians
+        self._evaluate = evaluate
+        self._costs: tuple[dict[str, torch.Tensor], torch.Tensor] | None = None
+
+    def _evaluated(self) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        if self._costs is None:
+            self._costs = self._evaluate()
+        return self._costs
+
+    @property
+    def terms(self) -> dict[str, torch.Tensor]:
+        """(G, N) cost terms: collision, limits, self, and their sum total."""
+        return self._evaluated()[0]
+
+    @property
+    def cost(self) -> torch.Tensor:
+        """(G, N) each guide's total cost on its samples."""
+        return self.terms["total"]
+
+    @property
+    def colliding(self) -> torch.Tensor:
+        """(G, N) bool: some waypoint in collision under the sphere model."""
+        return self._evaluated()[1]
 
 
 def decode(x: torch.Tensor, space: str, horizon: int = bernstein.HORIZON) -> torch.Tensor:
     """(..., 7, L) radians -> (..., H, 7) waypoints."""
     q = bernstein.decode(x, horizon) if space == "polynomial" else x
     return q.transpose(-1, -2)
+
+
+def decode_gradient(grad_q: torch.Tensor, space: str, length: int) -> torch.Tensor:
+    """The chain rule through :func:`decode`: d J / d q (..., H, 7) -> d J / d x (..., 7, L).
+
+    For control points q = (alpha B)^T, so d J / d alpha = (d J / d q)^T B^T: the B^T preconditioning.
+    """
+    grad = grad_q.transpose(-1, -2)
+    if space != "polynomial":
+        return grad
+    return grad @ bernstein.basis(length - 1, grad.shape[-1], grad.dtype, grad.device).T
 
 
 def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normalisation, checker: SphereChecker,
@@ -79,27 +115,28 @@ def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normali
                            device=device)[..., None, None, None]
 
     def evaluate(x_n: torch.Tensor, with_grad: bool):
-        x_rad = fix_endpoints(normalisation.denormalise(x_n), start, goal).detach().requires_grad_(with_grad)
-        with torch.set_grad_enabled(with_grad):  # unguided evaluations build no autograd graph
-            q = decode(x_rad, space)
-            terms, colliding = guide_costs_and_collisions(checker, guides, q)  # one forward kinematics pass
-            grad = torch.autograd.grad(terms["total"].sum(), x_rad)[0] * interior if with_grad else None
-        return x_rad.detach(), q.detach(), {k: v.detach() for k, v in terms.items()}, grad, colliding
+        """x_t in radians, its waypoints, the gradient (with_grad) and a function giving the costs."""
+        x_rad = fix_endpoints(normalisation.denormalise(x_n), start, goal)
+        q = decode(x_rad, space)
+        if not with_grad:
+            return x_rad, q, None, lambda: guide_costs_and_gradient(checker, guides, q, with_grad=False)[:2]
+        terms, colliding, grad_q = guide_costs_and_gradient(checker, guides, q)  # one forward kinematics pass
+        return x_rad, q, decode_gradient(grad_q, space, x_rad.shape[-1]) * interior, lambda: (terms, colliding)
 
+    zeros = torch.zeros_like(x)
     for t in reversed(range(schedule.steps)):
-        x_rad, q, terms, grad, colliding = evaluate(x, guidance)
+        x_rad, q, grad, costs = evaluate(x, guidance)
         update = None
         if guidance:
             lam = weights[t]
             grad_n = grad * scale  # chain rule: x_rad = scale * x_n + offset
             norm = grad_n.flatten(-2).norm(dim=-1)[..., None, None].clamp_min(1e-9)
             update = -lam * grad_n / norm  # normalised units: each guide's step has size lambda
-        zeros = torch.zeros_like(x)
-        yield Step(t + 1, x_rad, q, terms["total"], terms, zeros if grad is None else grad,
-                   zeros if update is None else update * scale, colliding)
+        yield Step(t + 1, x_rad, q, zeros if grad is None else grad, zeros if update is None else update * scale,
+                   costs)
         x = fix_endpoints(denoise_step(model, schedule, x, t, generator, guidance=update), start_n, goal_n)
         if not torch.isfinite(x).all():
             bad = (~torch.isfinite(x)).flatten(1).any(-1).nonzero()[:, 0].tolist()
             raise SamplerError(f"non-finite values at diffusion step {t} in guide(s) {bad}")
-    x_rad, q, terms, _, colliding = evaluate(x, False)
-    yield Step(0, x_rad, q, terms["total"], terms, torch.zeros_like(x), torch.zeros_like(x), colliding)
+    x_rad, q, _, costs = evaluate(x, False)
+    yield Step(0, x_rad, q, zeros, zeros, costs)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from ..costs import warm_up
 from ..planners import Options, load_model
 from ..scene import JointGoal, Scene, SceneError, load_scene
 from .run_panel import RunPanel
@@ -185,6 +186,7 @@ def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir
     if server.get_port() != port:  # someone took the port between the check and viser binding it
         server.stop()
         return _fail(_port_in_use(host, port))
+    threading.Thread(target=warm_up, name="compile-costs", daemon=True).start()
     choices, label = scene_choices(scenes_dir, scene_path)
     App(server, choices, label, prepared, options, steps, planner)
     print(f"gpd_viz: showing {prepared.scene.name} at http://{host}:{port}", flush=True)
