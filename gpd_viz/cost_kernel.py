@@ -29,7 +29,7 @@ both on real scenes. Numba because it was the fastest of the kernels measured on
 CPU (Warp's CPU backend 1.3-1.5x slower, torch.compile 16-32 s to compile) and the
 smallest install; on CUDA the eager implementation runs instead (:mod:`gpd_viz.costs`).
 Compiled on first use and cached on disk (``cache=True``): only the first process after
-an install pays the compilation (about 25 s here; 0.4 s to load it afterwards).
+an install pays the compilation (about 20 s here; under 1 s to load it afterwards).
 """
 
 from __future__ import annotations
@@ -141,6 +141,22 @@ def _build(checker) -> KernelModel:
     )
 
 
+_threads = 1
+
+
+def set_threads(count: int) -> None:
+    """Split each call's trajectories over ``count`` threads (Numba's threading layer); 1 by default.
+
+    Off by default because the layer's worker threads, once started, stay in the process: with a
+    browser keeping this 2-core machine busy, PyTorch work on the app's main thread then ran 20-40x
+    slower (tools/bench_app.py). Values are bitwise the same for any count.
+    """
+    global _threads
+    if count < 1 or count > numba.config.NUMBA_NUM_THREADS:
+        raise ValueError(f"threads must be within 1..{numba.config.NUMBA_NUM_THREADS}, got {count}")
+    _threads = int(count)
+
+
 def _guide_arrays(guides) -> tuple[np.ndarray, ...]:
     """Per-guide kind, clearance, limit weight and self weight, each (G,)."""
     return (np.array([INTERSECTION if g.kind == "intersection" else SWEPT for g in guides], dtype=np.int64),
@@ -160,14 +176,16 @@ def run(checker, guides, q: torch.Tensor, with_grad: bool, self_clearance: float
     costs = np.zeros((g * n, 3))
     colliding = np.zeros(g * n, dtype=np.bool_)
     grad = np.zeros((g * n, h, 7) if with_grad else (0, h, 7))
-    # as many threads as torch uses, one contiguous run of trajectories each
-    threads = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS, g * n))
+    threads = min(_threads, g * n)
     settings = (with_grad, float(checker.margin), float(self_clearance), int(self_stride), float(limit_margin),
                 float(broad_slack))
     args = (qq, n, _guide_arrays(guides), settings, tuple(getattr(model, f.name) for f in fields(model)),
             (costs, colliding, grad))
-    numba.set_num_threads(threads)
-    _parallel(threads, *args)  # one compiled entry point for any number of threads
+    if threads == 1:
+        _trajectories(0, g * n, *args)
+    else:
+        numba.set_num_threads(threads)
+        _parallel(threads, *args)
     out = torch.from_numpy(costs).to(q.dtype).view(g, n, 3)
     terms = {"collision": out[..., 0], "limits": out[..., 1], "self": out[..., 2]}
     terms["total"] = terms["collision"] + terms["limits"] + terms["self"]
@@ -561,8 +579,8 @@ def _trajectories(first, last, q, n, guides, settings, model, out):
 
 @numba.njit(cache=True, parallel=True)
 def _parallel(chunks, q, n, guides, settings, model, out):
-    """:func:`_trajectories` over all of q in ``chunks`` contiguous runs of trajectories, one per thread;
-    also the entry point for one thread (chunks = 1), so that a single function is compiled."""
+    """:func:`_trajectories` over all of q in ``chunks`` contiguous runs of trajectories, one per thread
+    (compiled on first use: only with :func:`set_threads` above 1)."""
     m_count = q.shape[0]
     for c in numba.prange(chunks):
         _trajectories(c * m_count // chunks, (c + 1) * m_count // chunks, q, n, guides, settings, model, out)

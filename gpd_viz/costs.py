@@ -27,7 +27,8 @@ Two implementations compute the same values. :func:`guide_costs` and
 :func:`guide_costs_and_collisions` are eager PyTorch, differentiable by autograd, on any
 device: the reference. :func:`guide_costs_and_gradient`, which the planner calls, returns
 the costs with their gradient; on the CPU it runs the compiled kernel of
-:mod:`gpd_viz.cost_kernel` (about 20x faster), elsewhere the reference and autograd.
+:mod:`gpd_viz.cost_kernel` (about 12x faster on the planner's steps), elsewhere the reference and
+autograd.
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def reference_costs_and_gradient(checker: SphereChecker, guides: tuple[Guide, ..
 
 
 def warm_up() -> None:
-    """Compile the CPU kernel, or load it from Numba's disk cache: about 25 s the first time after an
+    """Compile the CPU kernel, or load it from Numba's disk cache: about 20 s the first time after an
     install, under 1 s afterwards. A server calls this at start-up so that the first run does not wait."""
     from .robot import READY, Robot
     from .scene import Box, JointGoal, Scene

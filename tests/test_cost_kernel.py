@@ -1,12 +1,16 @@
 """The compiled guide costs (gpd_viz.cost_kernel) against the eager reference (gpd_viz.costs) on real scenes."""
 
 import dataclasses
+import subprocess
+import sys
+from pathlib import Path
 
+import numba
 import pytest
 import torch
 
 from conftest import SCENES
-from gpd_viz import bernstein
+from gpd_viz import bernstein, cost_kernel
 from gpd_viz.collision import SphereChecker
 from gpd_viz.costs import PRESETS, guide_costs_and_collisions, guide_costs_and_gradient
 from gpd_viz.robot import Robot
@@ -116,19 +120,30 @@ def test_cuda_tensors_give_the_cpu_values():
     assert torch.allclose(cuda[2].cpu(), cpu[2], rtol=1e-3, atol=1e-5)
 
 
+THREADS_SCRIPT = """
+import sys, torch
+sys.path.insert(0, {tests!r})
+from test_cost_kernel import _scene, _trajectories
+from gpd_viz import cost_kernel
+from gpd_viz.collision import SphereChecker
+from gpd_viz.costs import PRESETS, guide_costs_and_gradient
+from gpd_viz.robot import Robot
+scene = _scene("dresser.json")
+checker = SphereChecker(scene, Robot())
+q = _trajectories(scene, 7, 5, 0.3, torch.float32, seed=2)
+one = guide_costs_and_gradient(checker, PRESETS["7g"], q)
+cost_kernel.set_threads(2)
+two = guide_costs_and_gradient(checker, PRESETS["7g"], q)
+assert torch.equal(one[0]["total"], two[0]["total"]) and torch.equal(one[1], two[1]) and torch.equal(one[2], two[2])
+print("same")
+"""
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one CPU")
 def test_threads_split_the_batch_without_changing_a_value():
-    scene = _scene("dresser.json")
-    checker = SphereChecker(scene, Robot())
-    guides = PRESETS["7g"]
-    q = _trajectories(scene, len(guides), 5, 0.3, torch.float32, seed=2)
-    threads = torch.get_num_threads()
-    try:
-        results = []
-        for n in (1, 2):
-            torch.set_num_threads(n)
-            results.append(guide_costs_and_gradient(checker, guides, q))
-    finally:
-        torch.set_num_threads(threads)
-    (terms_1, colliding_1, grad_1), (terms_2, colliding_2, grad_2) = results
-    assert torch.equal(terms_1["total"], terms_2["total"]) and torch.equal(grad_1, grad_2)
-    assert torch.equal(colliding_1, colliding_2)
+    """In its own process: the threading layer's workers stay in the process that starts them."""
+    script = THREADS_SCRIPT.format(tests=str(Path(__file__).parent))
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]
+    with pytest.raises(ValueError, match="threads must be within"):
+        cost_kernel.set_threads(0)

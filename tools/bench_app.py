@@ -5,7 +5,9 @@
 
 The app runs in this process (the same App as ``app.py``) with a headless Chromium
 tab connected; the bare planner is ``diffusion_steps`` consumed with nothing drawn.
-Runs alternate (bare, app, bare, app, ...) so machine load hits both alike. The scrub
+Runs alternate (bare, app, bare, app, ...) so machine load hits both alike; the first pair is
+not counted, as it overlaps the page's loading (the browser and viser's sending of the scene
+take both cores for several seconds after the tab connects). The scrub
 latency is measured in the browser like ``tests/test_app_run.py`` does.
 """
 
@@ -51,7 +53,7 @@ def main() -> None:
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         page = open_page(browser, f"http://127.0.0.1:{port}", {"width": 400, "height": 300})
-        for _ in range(args.repeats):
+        for repeat in range(args.repeats + 1):  # the first pair only warms up: the page is still loading
             t0 = time.perf_counter()
             for _step in diffusion_steps(PLANNERS[args.planner], context, options, PRESETS[PLANNERS[args.planner].preset]):
                 pass
@@ -61,7 +63,8 @@ def main() -> None:
             while panel.history is None or not panel.history.finished:
                 time.sleep(0.01)
             app_s.append(time.perf_counter() - t0)
-            print(f"bare {bare_s[-1]:.2f} s, app {app_s[-1]:.2f} s", flush=True)
+            print(f"{'warm-up: ' if repeat == 0 else ''}bare {bare_s[-1]:.2f} s, app {app_s[-1]:.2f} s", flush=True)
+        bare_s, app_s = bare_s[1:], app_s[1:]
         page.get_by_text("Step t = 0 ").wait_for()
         latencies = scrub_latencies(page, presses=20)
         browser.close()

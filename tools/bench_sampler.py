@@ -15,7 +15,7 @@ planner and ``--runs`` seeds per problem: median and p90 of the denoising time (
 
 Then the eager reference (``guide_costs_and_collisions`` + autograd) replayed on the
 recorded steps of one seed of the first ``--reference`` problems, per step, and its
-ratio to the kernel replayed on the same steps. Set ``--threads`` (default 1) to compare like with like.
+ratio to the kernel replayed on the same steps. ``--threads`` (default 1) sets torch's threads and the kernel's (``cost_kernel.set_threads``).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS = ROOT.parent / "shared" / "benchmarks" / "motionbenchmaker"
 sys.path.insert(0, str(ROOT))
 import gpd_viz.diffusion.sampler as sampler  # noqa: E402
+from gpd_viz import cost_kernel  # noqa: E402
 from gpd_viz.costs import PRESETS, guide_costs_and_collisions, guide_costs_and_gradient  # noqa: E402
 from gpd_viz.importers import load_problems  # noqa: E402
 from gpd_viz.planners import PLANNERS, Context, Options, ProblemError, diffusion_steps, load_model  # noqa: E402
@@ -112,6 +113,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    cost_kernel.set_threads(args.threads)
 
     contexts = []
     for problem in problems(args.heldout, args.mbm):
