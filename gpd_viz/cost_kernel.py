@@ -35,6 +35,7 @@ an install pays the compilation (about 20 s here; under 1 s to load it afterward
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, fields
 
 import numba
@@ -78,13 +79,17 @@ class KernelModel:
     link_pair_count: np.ndarray
 
 
-def kernel_model(checker) -> KernelModel:
-    """The :class:`KernelModel` of a :class:`gpd_viz.collision.SphereChecker`, built once per checker."""
-    model = getattr(checker, "_kernel_model", None)
-    if model is None:
+_MODELS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # checker -> its KernelModel's arrays
+
+
+def _model_arrays(checker) -> tuple[np.ndarray, ...]:
+    """The arrays of a :class:`gpd_viz.collision.SphereChecker`'s :class:`KernelModel`, in field order,
+    built once per checker."""
+    arrays = _MODELS.get(checker)
+    if arrays is None:
         model = _build(checker)
-        checker._kernel_model = model
-    return model
+        arrays = _MODELS[checker] = tuple(getattr(model, f.name) for f in fields(model))
+    return arrays
 
 
 def _numpy(t: torch.Tensor, dtype=np.float64) -> np.ndarray:
@@ -170,7 +175,6 @@ def run(checker, guides, q: torch.Tensor, with_grad: bool, self_clearance: float
         ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
     """Terms (G, N) ``collision``, ``limits``, ``self``, ``total``; colliding (G, N) bool; and, with
     ``with_grad``, d total / d q (G, N, H, 7), for trajectories q (G, N, H, 7) on the CPU."""
-    model = kernel_model(checker)
     g, n, h, _ = q.shape
     qq = np.ascontiguousarray(q.detach().reshape(g * n, h, 7).numpy().astype(np.float64))
     costs = np.zeros((g * n, 3))
@@ -179,8 +183,7 @@ def run(checker, guides, q: torch.Tensor, with_grad: bool, self_clearance: float
     threads = min(_threads, g * n)
     settings = (with_grad, float(checker.margin), float(self_clearance), int(self_stride), float(limit_margin),
                 float(broad_slack))
-    args = (qq, n, _guide_arrays(guides), settings, tuple(getattr(model, f.name) for f in fields(model)),
-            (costs, colliding, grad))
+    args = (qq, n, _guide_arrays(guides), settings, _model_arrays(checker), (costs, colliding, grad))
     if threads == 1:
         _trajectories(0, g * n, *args)
     else:

@@ -40,6 +40,8 @@ import torch
 from . import cost_kernel
 from .collision import BROAD_SLACK, SphereChecker
 from .geometry import signed_distance
+from .robot import READY, Robot
+from .scene import Box, JointGoal, Scene
 
 
 @dataclass(frozen=True)
@@ -131,9 +133,6 @@ def reference_costs_and_gradient(checker: SphereChecker, guides: tuple[Guide, ..
 def warm_up() -> None:
     """Compile the CPU kernel, or load it from Numba's disk cache: about 20 s the first time after an
     install, under 1 s afterwards. A server calls this at start-up so that the first run does not wait."""
-    from .robot import READY, Robot
-    from .scene import Box, JointGoal, Scene
-
     scene = Scene("warm-up", (Box("box", (0.5, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0), (0.1, 0.1, 0.1)),), READY,
                   JointGoal(READY))
     q = torch.tensor(READY).expand(1, 1, 2, 7)

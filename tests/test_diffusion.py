@@ -204,7 +204,7 @@ class LineOracle(nn.Module):
         self.config, self.schedule = ModelConfig(), schedule
         self.unused = nn.Parameter(torch.zeros(()))  # the sampler finds the device through it
 
-    def forward(self, x, t):
+    def forward(self, x, t, fast=False):  # TemporalUNet's signature; exact either way
         x0 = x[..., :1] + (x[..., -1:] - x[..., :1]) * torch.linspace(0, 1, x.shape[-1])
         s = self.schedule
         return (x - s.sqrt_alphas_cumprod[t][:, None, None] * x0) / s.sqrt_one_minus_alphas_cumprod[t][:, None, None]

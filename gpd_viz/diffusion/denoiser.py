@@ -220,17 +220,7 @@ class TemporalUNet(nn.Module):
         if length != self.padded_length:
             x = F.pad(x, (0, self.padded_length - length), mode="replicate")  # (B, C, L_pad)
         emb = self.time_mlp(t)  # (B, time_dim), already through the blocks' Mish
-        h, skips = x, []
-        for block1, block2, down in self.downs:
-            h = block2(block1(h, emb), emb)
-            skips.append(h)
-            h = down(h)
-        for block in self.mid:
-            h = block(h, emb)
-        for block1, block2, up in self.ups:  # deepest skip first, each the same length as h
-            h = block2(block1(torch.cat([h, skips.pop()], dim=1), emb), emb)
-            h = up(h)
-        return self.final(h)[..., :length]  # (B, C, L)
+        return self.final(_levels(self.downs, self.mid, self.ups, x, emb))[..., :length]  # (B, C, L)
 
     def inference(self) -> FastUNet:
         """The fast inference path for the current weights: built on first use, rebuilt once any weight
@@ -238,6 +228,23 @@ class TemporalUNet(nn.Module):
         if self._fast is None or not self._fast.is_current():
             self._fast = FastUNet(self)
         return self._fast
+
+
+def _levels(downs, mid, ups, h: torch.Tensor, time) -> torch.Tensor:
+    """The UNet's walk down, through the middle and up, for the plain blocks (time: the embedding) and
+    the fast ones (time: the step). Joining a skip is a concatenation along dim 1, which is the channel
+    axis of (B, C, L) and, for channel-major flattened (B, C * L) activations, the same join."""
+    skips = []
+    for block1, block2, down in downs:
+        h = block2(block1(h, time), time)
+        skips.append(h)
+        h = down(h)
+    for block in mid:
+        h = block(h, time)
+    for block1, block2, up in ups:  # deepest skip first, each the same length as h
+        h = block2(block1(torch.cat([h, skips.pop()], dim=1), time), time)
+        h = up(h)
+    return h
 
 
 def _check_input(config: ModelConfig, x: torch.Tensor) -> None:
@@ -428,16 +435,7 @@ class FastUNet:
         length = x.shape[-1]
         if length != self.padded_length:
             x = F.pad(x, (0, self.padded_length - length), mode="replicate")  # (B, C, L_pad)
-        h, skips = x.flatten(1), []
-        for block1, block2, down in self.downs:
-            h = block2(block1(h, step), step)
-            skips.append(h)
-            h = down(h)
-        for block in self.mid:
-            h = block(h, step)
-        for block1, block2, up in self.ups:
-            h = block2(block1(torch.cat([h, skips.pop()], dim=1), step), step)
-            h = up(h)
+        h = _levels(self.downs, self.mid, self.ups, x.flatten(1), step)
         return self.out(self.final(h)).view(-1, *self.out.shape)[..., :length]  # (B, C, L)
 
 

@@ -42,10 +42,7 @@ def denoise_step(model: TemporalUNet, schedule: Schedule, x_t: torch.Tensor, t: 
     """One reverse step x_t -> x_{t-1} for normalised x_t (..., C, L); guidance is added to the mean."""
     flat = x_t.reshape(-1, *x_t.shape[-2:])  # (B, C, L): the model takes one batch dim
     steps = schedule.model_steps[t].to(x_t.device).expand(flat.shape[0])  # the trained index (respacing)
-    if isinstance(model, TemporalUNet):  # its fast path: one step for the whole batch, no autograd
-        eps = model(flat, steps, fast=True).reshape(x_t.shape)
-    else:  # other denoisers (test oracles) as they are
-        eps = model(flat, steps).reshape(x_t.shape)
+    eps = model(flat, steps, fast=True).reshape(x_t.shape)  # the fast path: one step for the batch, no autograd
     x0 = schedule.predict_x0(x_t, t, eps)
     if clip_x0:
         x0 = x0.clamp(-1.0, 1.0)
