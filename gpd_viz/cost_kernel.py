@@ -44,6 +44,7 @@ import torch
 
 BOX, CYLINDER, SPHERE = 0, 1, 2
 INTERSECTION, SWEPT = 0, 1
+_KIND_CODES = {"intersection": INTERSECTION, "swept": SWEPT}  # by costs.GuideKind value (costs imports this module)
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,7 @@ def set_threads(count: int) -> None:
 
 def _guide_arrays(guides) -> tuple[np.ndarray, ...]:
     """Per-guide kind, clearance, limit weight and self weight, each (G,)."""
-    return (np.array([INTERSECTION if g.kind == "intersection" else SWEPT for g in guides], dtype=np.int64),
+    return (np.array([_KIND_CODES[g.kind] for g in guides], dtype=np.int64),
             np.array([g.clearance for g in guides], dtype=np.float64),
             np.array([g.limit_weight for g in guides], dtype=np.float64),
             np.array([g.self_weight for g in guides], dtype=np.float64))

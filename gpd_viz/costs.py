@@ -38,10 +38,25 @@ from dataclasses import dataclass
 import torch
 
 from . import cost_kernel
+from .choices import Choice
 from .collision import BROAD_SLACK, SphereChecker
 from .geometry import signed_distance
 from .robot import READY, Robot
 from .scene import Box, JointGoal, Scene
+
+
+class GuideKind(Choice):
+    """Which volume a guide penalises."""
+
+    INTERSECTION = "intersection"  # the robot's spheres at the waypoints
+    SWEPT = "swept"  # the spheres swept between consecutive waypoints
+
+
+class Preset(Choice):
+    """The named guide ensembles of :data:`PRESETS`."""
+
+    ONE_GUIDE = "1g"
+    SEVEN_GUIDES = "7g"
 
 
 @dataclass(frozen=True)
@@ -49,7 +64,7 @@ class Guide:
     """One guide of an ensemble: which cost, its parameters and its scale schedule."""
 
     name: str
-    kind: str  # "intersection" or "swept"
+    kind: GuideKind  # a plain string is parsed
     clearance: float  # m: sphere inflation (intersection) or expansion (swept)
     scale: float = 1.0  # lambda: step size of the normalised gradient, in normalised units
     start_step: int | None = None  # guidance is applied for diffusion steps t <= start_step (None: all)
@@ -57,8 +72,7 @@ class Guide:
     self_weight: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.kind not in ("intersection", "swept"):
-            raise ValueError(f"guide {self.name!r}: kind must be 'intersection' or 'swept', got {self.kind!r}")
+        object.__setattr__(self, "kind", GuideKind.parse(self.kind, f"guide {self.name!r}: kind"))
         if self.clearance < 0 or self.scale < 0:
             raise ValueError(f"guide {self.name!r}: clearance and scale must be >= 0")
 
@@ -69,18 +83,18 @@ class Guide:
 
 # The paper's GPD-7G: 3 intersection-volume and 4 swept-volume guides, differently
 # parameterised, run on the same batch; GPD-1G is one well-tuned guide.
-PRESETS: dict[str, tuple[Guide, ...]] = {
+PRESETS: dict[str, tuple[Guide, ...]] = {  # keyed by Preset (a str: PRESETS["1g"] works)
     # lambda = 0.05 per step: best of 0.01 / 0.025 / 0.05 / 0.1 on 28 held-out problems with the shipped prior
-    # (README, "Tuning"); 0.1 was best with the first, weaker prior.
-    "1g": (Guide("swept-3cm", "swept", 0.03, scale=0.05),),
-    "7g": (
-        Guide("volume-1cm", "intersection", 0.01, scale=0.075),
-        Guide("volume-3cm", "intersection", 0.03, scale=0.1),
-        Guide("volume-5cm-late", "intersection", 0.05, scale=0.125, start_step=32),
-        Guide("swept-1cm", "swept", 0.01, scale=0.075),
-        Guide("swept-3cm", "swept", 0.03, scale=0.1),
-        Guide("swept-5cm", "swept", 0.05, scale=0.125),
-        Guide("swept-3cm-late", "swept", 0.03, scale=0.2, start_step=24),
+    # (README, "Tuning").
+    Preset.ONE_GUIDE: (Guide("swept-3cm", GuideKind.SWEPT, 0.03, scale=0.05),),
+    Preset.SEVEN_GUIDES: (
+        Guide("volume-1cm", GuideKind.INTERSECTION, 0.01, scale=0.075),
+        Guide("volume-3cm", GuideKind.INTERSECTION, 0.03, scale=0.1),
+        Guide("volume-5cm-late", GuideKind.INTERSECTION, 0.05, scale=0.125, start_step=32),
+        Guide("swept-1cm", GuideKind.SWEPT, 0.01, scale=0.075),
+        Guide("swept-3cm", GuideKind.SWEPT, 0.03, scale=0.1),
+        Guide("swept-5cm", GuideKind.SWEPT, 0.05, scale=0.125),
+        Guide("swept-3cm-late", GuideKind.SWEPT, 0.03, scale=0.2, start_step=24),
     ),
 }
 
@@ -167,8 +181,8 @@ def _costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, w
     centers = robot.spheres(q)  # (G, N, H, S, 3)
     radii = robot.sphere_radii
     clearance = _per_guide([gd.clearance for gd in guides], q)[:, None, None, None]  # (G, 1, 1, 1)
-    inter = [k for k, gd in enumerate(guides) if gd.kind == "intersection"]
-    sweep = [k for k, gd in enumerate(guides) if gd.kind == "swept"]
+    inter = [k for k, gd in enumerate(guides) if gd.kind == GuideKind.INTERSECTION]
+    sweep = [k for k, gd in enumerate(guides) if gd.kind == GuideKind.SWEPT]
 
     terms: dict[str, torch.Tensor] = {}
     collision = q.new_zeros(g, n)

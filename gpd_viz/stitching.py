@@ -22,18 +22,33 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .choices import Choice
 from .collision import ExactChecker, SphereChecker
 from .ompl_planner import plan
 from .smoothing import jerk, smooth
 
 
+class SegmentKind(Choice):
+    CANDIDATE = "candidate"  # a stretch of one candidate, its waypoints first..last
+    STITCH = "stitch"  # an RRT-Connect path from one candidate to another
+
+
 @dataclass(frozen=True)
 class Segment:
-    kind: str  # "candidate" or "stitch"
+    kind: SegmentKind
     path: np.ndarray  # (K, 7) waypoints, first = the previous segment's last
-    candidate: int | None = None  # for "candidate": which one, and its waypoints a..b
+    candidate: int | None = None  # candidate segments only: which candidate, and its waypoints first..last
     first: int | None = None
     last: int | None = None
+
+    def __post_init__(self) -> None:
+        kind = SegmentKind.parse(self.kind, "segment kind")
+        object.__setattr__(self, "kind", kind)
+        unset = [n for n, v in (("candidate", self.candidate), ("first", self.first), ("last", self.last)) if v is None]
+        if kind == SegmentKind.CANDIDATE and unset:
+            raise ValueError(f"a candidate segment needs {', '.join(unset)}")
+        if kind == SegmentKind.STITCH and len(unset) < 3:
+            raise ValueError("a stitch segment has no candidate, first or last")
 
 
 @dataclass(frozen=True)
@@ -118,7 +133,7 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
             k += 1
             continue
         if k > first:  # keep the free stretch rolled out so far
-            seg = Segment("candidate", candidates[current, first:k + 1], current, first, k)
+            seg = Segment(SegmentKind.CANDIDATE, candidates[current, first:k + 1], current, first, k)
             result.segments.append(seg)
             yield seg
         position = candidates[current, k]
@@ -142,7 +157,7 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
             result.attempts.append(attempt)
             yield attempt
             if local.solved:
-                seg = Segment("stitch", local.path)
+                seg = Segment(SegmentKind.STITCH, local.path)
                 result.segments.append(seg)
                 yield seg
                 current, k, first, stitched = c, w, w, True
@@ -154,11 +169,11 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
             break
     else:
         if first < h - 1 or not result.segments:
-            seg = Segment("candidate", candidates[current, first:], current, first, h - 1)
+            seg = Segment(SegmentKind.CANDIDATE, candidates[current, first:], current, first, h - 1)
             result.segments.append(seg)
             yield seg
         result.success = True
-        if spheres is not None and any(seg.kind == "stitch" for seg in result.segments):
+        if spheres is not None and any(seg.kind == SegmentKind.STITCH for seg in result.segments):
             result.smoothed = _smoothed(checker, spheres, result.path)
             yield result.smoothed
     result.time_s = time.perf_counter() - t0

@@ -86,7 +86,7 @@ def load_checkpoint(path: str | Path, device: torch.device | str = "cpu", expect
     except (TypeError, ValueError) as e:
         raise ValueError(f"{path}: {e}") from None
     if expected_space is not None and config.space != expected_space:
-        raise ValueError(f"{path}: the model is for the {config.space!r} space, expected {expected_space!r}")
+        raise ValueError(f"{path}: the model is for the {config.space.value!r} space, expected {str(expected_space)!r}")
     if normalisation.low.shape != (config.channels,):
         raise ValueError(f"{path}: normalisation has {normalisation.low.shape[0]} joints, "
                          f"config has channels={config.channels}")

@@ -89,10 +89,9 @@ class TrainingData:
 
 def load_dataset(directory: str | Path, space: str) -> TrainingData:
     """All shards of a data set folder as one tensor for ``space`` plus what the model card needs."""
-    from .denoiser import SPACES
+    from .denoiser import Space
 
-    if space not in SPACES:
-        raise ValueError(f"space must be one of {', '.join(SPACES)}, got {space!r}")
+    space = Space.parse(space, "space")
     directory = Path(directory)
     if not directory.is_dir():
         raise FileNotFoundError(f"data set folder {directory} does not exist")
@@ -114,7 +113,7 @@ def load_dataset(directory: str | Path, space: str) -> TrainingData:
     for shard in shards:
         arrays = _read_shard(shard)
         # The model wants joints along channels: (N, 7, L).
-        xs.append(arrays["alpha"] if space == "polynomial" else arrays["waypoints"].transpose(0, 2, 1))
+        xs.append(arrays["alpha"] if space == Space.POLYNOMIAL else arrays["waypoints"].transpose(0, 2, 1))
         scene_ids.append(arrays["scene_id"])
     lengths = sorted({x.shape[-1] for x in xs})
     if len(lengths) > 1:

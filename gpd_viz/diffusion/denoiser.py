@@ -37,14 +37,24 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-SPACES = {"polynomial": 8, "waypoint": 50}  # space -> default length (control points / waypoints)
+from ..choices import Choice
+
+
+class Space(Choice):
+    """What the model denoises: Bernstein control points, or waypoints (the MPD-style baseline)."""
+
+    POLYNOMIAL = "polynomial"
+    WAYPOINT = "waypoint"
+
+
+SPACES = {Space.POLYNOMIAL: 8, Space.WAYPOINT: 50}  # space -> default length (control points / waypoints)
 
 
 @dataclass(frozen=True)
 class ModelConfig:
     """Everything needed to rebuild the denoiser and its schedule; stored in checkpoints."""
 
-    space: str = "polynomial"  # "polynomial" (control points) or "waypoint" (baseline)
+    space: Space = Space.POLYNOMIAL  # a plain string is parsed
     channels: int = 7  # joints
     length: int = 0  # positions along time; 0 means the space's default (8 or 50)
     base: int = 16  # channels of the first level
@@ -56,8 +66,7 @@ class ModelConfig:
     schedule: str = "cosine"
 
     def __post_init__(self):
-        if self.space not in SPACES:
-            raise ValueError(f"space must be one of {', '.join(SPACES)}, got {self.space!r}")
+        object.__setattr__(self, "space", Space.parse(self.space, "space"))
         object.__setattr__(self, "mults", tuple(int(m) for m in self.mults))
         if self.length == 0:
             object.__setattr__(self, "length", SPACES[self.space])
@@ -85,6 +94,7 @@ class ModelConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["mults"] = list(self.mults)
+        d["space"] = self.space.value  # plain types only in checkpoints
         return d
 
     @classmethod
@@ -96,7 +106,7 @@ class ModelConfig:
         return cls(**d)
 
 
-def default_config(space: str) -> ModelConfig:
+def default_config(space: Space | str) -> ModelConfig:
     """The shipped sizes: small, since the planner runs the network 64 times per plan on CPU.
 
     8 control points need little: kernel 3 over 8 -> 4 -> 2 already sees the whole
@@ -106,7 +116,7 @@ def default_config(space: str) -> ModelConfig:
     representation, not of network size (MPD's base 32 is 1.0 M parameters and trains
     2.3x slower here).
     """
-    if space == "polynomial":
+    if Space.parse(space, "space") == Space.POLYNOMIAL:
         return ModelConfig(space, base=16, kernel_size=3)
     return ModelConfig(space, base=16, kernel_size=5)
 
