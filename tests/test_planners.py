@@ -10,11 +10,12 @@ import torch
 from conftest import ROOT, SCENES
 from gpd_viz import cli
 from gpd_viz.bench import Record, format_tables, run_problem, summary_rows
+from gpd_viz.costs import PRESETS, Preset
 from gpd_viz.diffusion.checkpoint import load_checkpoint, save_checkpoint
 from gpd_viz.evaluation import jerk, judge, path_length
 from gpd_viz.importers import Problem, load_problems
-from gpd_viz.planners import (PLANNERS, Context, Options, ProblemError, diffusion_steps, gaussian_polynomials,
-                              get_planner, stitch_candidates)
+from gpd_viz.planners import (PLANNERS, Context, DiffusionPlanner, Options, ProblemError, diffusion_steps,
+                              gaussian_polynomials, get_planner, load_model, stitch_candidates)
 from gpd_viz.scene import JointGoal, load_scene
 
 FAST = Options(samples=4, gaussian_samples=200)
@@ -185,3 +186,14 @@ def test_paper_tables_from_records(tmp_path):
     assert "| planner | a (n=2) | b (n=1) | all |" in text
     assert "| gpd | 50 | 100 | 66.7 |" in text and "| rrt | 100 | - | 100.0 |" in text
     assert "| gpd | 0.500 | 0.100 | 0.700 | 0.700 | 2.000 | 9 |" in text
+
+
+def test_a_misspelt_space_or_preset_fails_where_it_is_written():
+    with pytest.raises(ValueError, match="planner 'x': preset must be one of 1g, 7g, got '3g'"):
+        DiffusionPlanner("x", "", preset="3g")
+    with pytest.raises(ValueError, match="planner 'x': space must be one of polynomial, waypoint, got 'joint'"):
+        DiffusionPlanner("x", "", space="joint")
+    with pytest.raises(ValueError, match="space must be one of polynomial, waypoint, got 'polynomal'"):
+        load_model("polynomal")
+    assert PRESETS["7g"] is PRESETS[Preset.SEVEN_GUIDES] and PLANNERS["gpd-7g"].preset == "7g"
+    assert {p.space for p in PLANNERS.values()} == {"polynomial", "waypoint", None}

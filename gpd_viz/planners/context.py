@@ -1,0 +1,56 @@
+"""The problem all planners of one run share: robot, checkers, start and resolved goal."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import torch
+
+from ..collision import ExactChecker, SphereChecker
+from ..robot import Robot
+from ..scene import Scene
+from ..validity import check_problem
+
+
+class ProblemError(ValueError):
+    """The problem itself is invalid (start or goal), so no planner can solve it."""
+
+
+@dataclass
+class Context:
+    """Everything the planners of one problem share. Close it (or use ``with``) to free pybullet."""
+
+    scene: Scene
+    robot: Robot
+    exact: ExactChecker
+    spheres: SphereChecker
+    start: np.ndarray  # (7,)
+    goal: np.ndarray  # (7,): the joint goal, or the IK solution of a pose goal
+
+    @classmethod
+    def build(cls, scene: Scene, device: torch.device | str = "cpu", seed: int = 0) -> Context:
+        """Checkers for ``scene`` and its resolved goal; :class:`ProblemError` if start or goal is invalid."""
+        robot = _robot(scene.robot.urdf, scene.robot.finger_opening, str(device), scene.robot.attached)
+        exact = ExactChecker(scene, robot)
+        report = check_problem(scene, exact, seed)
+        if not report.valid:
+            exact.close()
+            raise ProblemError("; ".join(report.messages()))
+        return cls(scene, robot, exact, SphereChecker(scene, robot), np.asarray(scene.start, dtype=np.float64),
+                   np.asarray(report.goal, dtype=np.float64))
+
+    def close(self) -> None:
+        self.exact.close()
+
+    def __enter__(self) -> Context:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@lru_cache(maxsize=4)
+def _robot(urdf: str | None, finger_opening: float, device: str, attached: tuple) -> Robot:
+    return Robot(urdf, finger_opening, device, attached=attached)

@@ -1,0 +1,53 @@
+"""The diffusion planners' checkpoints: where they are, loaded once per path and device."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+from ..diffusion.checkpoint import load_checkpoint
+from ..diffusion.dataset import Normalisation
+from ..diffusion.denoiser import Space, TemporalUNet
+from ..diffusion.schedule import Schedule, cosine_schedule
+from .base import Options
+
+CHECKPOINTS = Path(__file__).resolve().parents[2] / "checkpoints"
+DEFAULT_CHECKPOINTS = {Space.POLYNOMIAL: CHECKPOINTS / "gpd_panda.pt",
+                       Space.WAYPOINT: CHECKPOINTS / "waypoint_panda.pt"}
+
+
+def checkpoint_paths(polynomial: str | Path | None = None, waypoint: str | Path | None = None) -> dict[Space, Path]:
+    """:attr:`Options.checkpoints` for command-line overrides: the defaults, with the given paths in their place."""
+    given = {Space.POLYNOMIAL: polynomial, Space.WAYPOINT: waypoint}
+    return {**DEFAULT_CHECKPOINTS, **{space: Path(path) for space, path in given.items() if path}}
+
+
+@dataclass(frozen=True)
+class Model:
+    net: TemporalUNet
+    schedule: Schedule
+    normalisation: Normalisation
+    card: dict
+    path: Path
+
+
+@lru_cache(maxsize=8)
+def _load_model(path: str, device: str) -> Model:
+    net, config, norm, card = load_checkpoint(path, device)
+    return Model(net, cosine_schedule(config.T, device=device), norm, card, Path(path))
+
+
+def load_model(space: Space | str, options: Options = Options()) -> Model:
+    """The checkpoint for ``space`` ("polynomial" or "waypoint"), loaded once per path and device."""
+    space = Space.parse(space, "space")
+    path = Path((options.checkpoints or {}).get(space, DEFAULT_CHECKPOINTS[space]))
+    if not path.exists():
+        command = f"python -m gpd_viz train data/train --out {path}"
+        command += " --space waypoint" if space == Space.WAYPOINT else ""
+        raise FileNotFoundError(f"{path}: no {space} checkpoint; train one with `{command}`")
+    model = _load_model(str(path), options.device)
+    found = model.net.config.space
+    if found != space:
+        raise ValueError(f"{path}: the model is for the {found.value!r} space, expected {space.value!r}")
+    return model

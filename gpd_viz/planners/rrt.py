@@ -1,0 +1,19 @@
+"""RRT-Connect from OMPL, with its path simplification: the sampling-based baseline."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..ompl_planner import plan
+from .base import Options, Plan, Planner
+from .context import Context
+
+
+@dataclass(frozen=True)
+class RRTConnect(Planner):
+    def run(self, context: Context, options: Options) -> Plan:
+        result = plan(context.exact, context.start, context.goal, time_limit=options.rrt_time, seed=options.seed)
+        return Plan(result.path if result.solved else None, 0.0, 0.0, result.time_s, result.failure)
+
+
+PLANNERS = (RRTConnect("rrt-connect", "OMPL RRT-Connect + simplification"),)
