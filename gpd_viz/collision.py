@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -23,13 +24,65 @@ import torch
 from ._silence import import_pybullet
 from .geometry import Shapes, signed_distance, sphere_signed_distance
 from .robot import ARM_JOINTS, Robot
-from .scene import Attached, Box, Cylinder, Scene, Sphere
+from .scene import DEFAULT_GOAL_LINK, FINGER_JOINTS, Attached, Box, Cylinder, Scene, Sphere
 
 MAX_STEP = 0.01  # rad: the densest joint step between checked configurations
 LIMIT_TOL = 1e-6  # rad: float rounding allowed at the joint limits
 SELF_GAP = 2  # links this many joints apart or more are checked against each other
 SELF_OVERLAP = 0.1  # sphere pairs overlapping this often in random configurations are neighbours
 BROAD_SLACK = 1e-4  # m: broad phases keep this much extra, for float rounding of the rigid offsets
+SELF_PAIR_SAMPLES = 4000  # random configurations that estimate how often two spheres overlap
+
+
+class JointInfo(NamedTuple):
+    """A row of pybullet's ``getJointInfo``."""
+
+    index: int
+    name: bytes
+    type: int
+    q_index: int
+    u_index: int
+    flags: int
+    damping: float
+    friction: float
+    lower_limit: float
+    upper_limit: float
+    max_force: float
+    max_velocity: float
+    link_name: bytes
+    axis: tuple
+    parent_frame_position: tuple
+    parent_frame_orientation: tuple
+    parent_index: int  # -1: the base
+
+
+class ContactPoint(NamedTuple):
+    """A row of pybullet's ``getContactPoints``."""
+
+    flag: int
+    body_a: int
+    body_b: int
+    link_a: int
+    link_b: int
+    position_on_a: tuple
+    position_on_b: tuple
+    normal_on_b: tuple
+    distance: float  # m: negative for penetration
+    normal_force: float
+    lateral_friction_1: float
+    lateral_friction_direction_1: tuple
+    lateral_friction_2: float
+    lateral_friction_direction_2: tuple
+
+
+class HeldBody(NamedTuple):
+    """A held object in the pybullet world: its body, the link holding it and its pose in that link's frame."""
+
+    body: int
+    link: int
+    position: tuple
+    quaternion_xyzw: tuple
+    name: str
 
 
 def scene_shapes(scene: Scene, dtype: torch.dtype = torch.float32, device=None) -> tuple[Shapes, list[str]]:
@@ -91,12 +144,12 @@ class ExactChecker:
         self._link_names = {-1: pb.getBodyInfo(self.body, physicsClientId=c)[0].decode()}
         parents, joints = {}, {}
         for j in range(pb.getNumJoints(self.body, physicsClientId=c)):
-            info = pb.getJointInfo(self.body, j, physicsClientId=c)
-            self._link_names[j] = info[12].decode()
-            parents[j] = info[16]
-            joints[info[1].decode()] = j
+            info = JointInfo._make(pb.getJointInfo(self.body, j, physicsClientId=c))
+            self._link_names[j] = info.link_name.decode()
+            parents[j] = info.parent_index
+            joints[info.name.decode()] = j
         self._arm = [joints[name] for name in ARM_JOINTS]
-        for name in ("panda_finger_joint1", "panda_finger_joint2"):
+        for name in FINGER_JOINTS:
             if name in joints:
                 pb.resetJointState(self.body, joints[name], scene.robot.finger_opening, physicsClientId=c)
         self._disable_adjacent(parents)
@@ -104,6 +157,11 @@ class ExactChecker:
         for o in scene.obstacles:
             self._obstacles[self._add_obstacle(o)] = o.name
         self._held = [self._attach(a, parents) for a in self.robot.attached]
+
+    @property
+    def held_bodies(self) -> tuple[HeldBody, ...]:
+        """The held objects' pybullet bodies, in ``robot.attached`` order; posed by the last check."""
+        return tuple(self._held)
 
     def _disable_adjacent(self, parents: dict[int, int]) -> None:
         """Links joined to each other (ignoring links without geometry) always touch: skip them."""
@@ -121,7 +179,7 @@ class ExactChecker:
             if parent is not None:
                 pb.setCollisionFilterPair(self.body, self.body, link, parent, 0, physicsClientId=c)
 
-    def _attach(self, attached: Attached, parents: dict[int, int]) -> tuple[int, int, tuple, tuple, str]:
+    def _attach(self, attached: Attached, parents: dict[int, int]) -> HeldBody:
         """A held box as its own body, moved with its link at every check. It may touch the link
         holding it, that link's parent and the link's children (the fingers)."""
         pb, c = self._pb, self.client
@@ -137,7 +195,7 @@ class ExactChecker:
             parent = parents.get(parent, -1)  # the nearest ancestor with geometry
         for other in [link, parent, *(j for j, p in parents.items() if p == link)]:
             pb.setCollisionFilterPair(body, self.body, -1, other, 0, physicsClientId=c)
-        return body, link, box.position, box.quaternion_xyzw, box.name
+        return HeldBody(body, link, box.position, box.quaternion_xyzw, box.name)
 
     def _add_obstacle(self, o) -> int:
         pb, c = self._pb, self.client
@@ -184,28 +242,32 @@ class ExactChecker:
         pb, c, body = self._pb, self.client, self.body
         for j, value in zip(self._arm, q):
             pb.resetJointState(body, j, float(value), physicsClientId=c)
-        for held, link, position, quaternion, _ in self._held:
-            frame = pb.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=c)
-            pose = pb.multiplyTransforms(frame[4], frame[5], position, quaternion)
-            pb.resetBasePositionAndOrientation(held, pose[0], pose[1], physicsClientId=c)
+        for held in self._held:
+            # the link's URDF frame, not its inertial frame: fields 4 and 5 of getLinkState
+            _, _, _, _, link_position, link_orientation = pb.getLinkState(
+                body, held.link, computeForwardKinematics=True, physicsClientId=c)
+            position, orientation = pb.multiplyTransforms(link_position, link_orientation, held.position,
+                                                          held.quaternion_xyzw)
+            pb.resetBasePositionAndOrientation(held.body, position, orientation, physicsClientId=c)
         pb.performCollisionDetection(physicsClientId=c)
-        held_names = {h[0]: h[4] for h in self._held}
-        for contact in pb.getContactPoints(physicsClientId=c):
-            if contact[8] >= 0:  # within the contact threshold but not touching
+        held_names = {h.body: h.name for h in self._held}
+        for contact in map(ContactPoint._make, pb.getContactPoints(physicsClientId=c)):
+            if contact.distance >= 0:  # within the contact threshold but not touching
                 continue
-            a, b, link_a, link_b = contact[1], contact[2], contact[3], contact[4]
+            a, b, link_a, link_b = contact.body_a, contact.body_b, contact.link_a, contact.link_b
+            depth_mm = -contact.distance * 1000
             if a in held_names or b in held_names:
                 held, other, other_link = (a, b, link_b) if a in held_names else (b, a, link_a)
                 what = (f"obstacle '{self._obstacles[other]}'" if other in self._obstacles else
                         self._link_names[other_link] if other == body else f"held object '{held_names[other]}'")
-                return f"held object '{held_names[held]}' collides with {what} ({-contact[8] * 1000:.1f} mm deep)"
+                return f"held object '{held_names[held]}' collides with {what} ({depth_mm:.1f} mm deep)"
             if a == body and b == body:
                 names = sorted((self._link_names[link_a], self._link_names[link_b]))
-                return f"self-collision: {names[0]} with {names[1]} ({-contact[8] * 1000:.1f} mm deep)"
+                return f"self-collision: {names[0]} with {names[1]} ({depth_mm:.1f} mm deep)"
             if a == body or b == body:
                 link, other = (link_a, b) if a == body else (link_b, a)
                 return (f"{self._link_names[link]} collides with obstacle '{self._obstacles[other]}' "
-                        f"({-contact[8] * 1000:.1f} mm deep)")
+                        f"({depth_mm:.1f} mm deep)")
         return None
 
     def config_problem(self, q) -> str | None:
@@ -365,24 +427,36 @@ def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
 def _self_pairs_cpu(urdf: str, finger_opening: float, dtype: torch.dtype, attached: tuple
                     ) -> tuple[torch.Tensor, torch.Tensor]:
     """The pairs of :func:`self_collision_pairs`, computed once per robot set-up (every
-    SphereChecker, one per scene, would otherwise redo the 4,000-configuration estimate).
+    SphereChecker, one per scene, would otherwise redo the estimate on ``SELF_PAIR_SAMPLES`` configurations).
     A held object's spheres rank with the link holding it."""
     robot = Robot(urdf, finger_opening, dtype=dtype, attached=attached)
-    names = robot.link_names
-    chain = ["panda_link0", "panda_link1", "panda_link2", "panda_link3", "panda_link4", "panda_link5",
-             "panda_link6", "panda_link7", "panda_hand"]
-    rank_of = {name: k for k, name in enumerate(chain)}
-    rank_of.update({"panda_leftfinger": len(chain) - 1, "panda_rightfinger": len(chain) - 1})
-    rank = torch.tensor([rank_of[names[int(k)]] for k in robot.sphere_link])
+    rank_of = _chain_ranks(robot)
+    rank = torch.tensor([rank_of[int(k)] for k in robot.sphere_link])
     i, j = torch.triu_indices(len(rank), len(rank), offset=1)
     far = (rank[i] - rank[j]).abs() >= SELF_GAP
     i, j = i[far], j[far]
     generator = torch.Generator().manual_seed(0)
     lower, upper = robot.lower, robot.upper
-    q = lower + (upper - lower) * torch.rand(4000, 7, generator=generator, dtype=lower.dtype)
+    q = lower + (upper - lower) * torch.rand(SELF_PAIR_SAMPLES, 7, generator=generator, dtype=lower.dtype)
     with torch.no_grad():
         c = robot.spheres(q)
         r = robot.sphere_radii
         overlap = ((c[:, i] - c[:, j]).norm(dim=-1) < r[i] + r[j]).float().mean(0)
     keep = overlap <= SELF_OVERLAP
     return i[keep], j[keep]
+
+
+def _chain_ranks(robot: Robot) -> dict[int, int]:
+    """Each link's place along the chain from the base to the hand, counting only links with spheres
+    (panda_link0..7 and panda_hand: 0..8). Links off that chain (the fingers) rank with the chain link
+    they hang from."""
+    parents = robot.link_parents
+    chain = [robot.link_index(DEFAULT_GOAL_LINK)]
+    while parents[chain[-1]] >= 0:
+        chain.append(parents[chain[-1]])
+    with_spheres = set(robot.sphere_link.tolist())
+    rank = {link: k for k, link in enumerate(link for link in reversed(chain) if link in with_spheres)}
+    for link in range(len(parents)):  # parents come before children
+        if link not in rank and parents[link] >= 0:
+            rank[link] = rank.get(parents[link], 0)
+    return rank

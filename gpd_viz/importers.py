@@ -18,6 +18,7 @@ import yaml
 from .scene import (
     ARM_DOF,
     DEFAULT_FINGER_OPENING,
+    FINGER_JOINTS,
     Box,
     Cylinder,
     JointGoal,
@@ -34,7 +35,6 @@ from .scene import (
 
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # the C loader is 10x faster
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, ARM_DOF + 1))
-FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The Franka Panda: URDF, joint limits, batched forward kinematics, collision spheres, IK.
+"""The Franka Panda: URDF, joint limits, batched forward kinematics, collision spheres (IK: :mod:`gpd_viz.ik`).
 
 The kinematic tree is read with pytorch-kinematics from ``franka_panda/panda.urdf``
 of ``pybullet_data`` (the same file pybullet and viser load). Forward kinematics
@@ -23,8 +23,10 @@ from pathlib import Path
 
 import torch
 
+from . import ik
 from ._silence import silenced
 from .geometry import quaternion_xyzw_to_matrix
+from .ik import IKError, IKOptions  # noqa: F401 (IKError: callers import it from here)
 from .scene import DEFAULT_FINGER_OPENING, Attached, Box
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -37,10 +39,6 @@ def panda_urdf_path() -> Path:
     import pybullet_data  # data files only: no banner
 
     return Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
-
-
-class IKError(RuntimeError):
-    """No inverse-kinematics solution within limits (and, if asked, collision-free)."""
 
 
 @dataclass(frozen=True)
@@ -212,6 +210,11 @@ class Robot:
     def clamp(self, q: torch.Tensor) -> torch.Tensor:
         return torch.maximum(torch.minimum(q, self.upper), self.lower)
 
+    @property
+    def link_parents(self) -> list[int]:
+        """Each link's parent as an index into ``link_names``; -1 for the root."""
+        return [f.parent for f in self._frames]
+
     def link_index(self, name: str) -> int:
         try:
             return self.link_names.index(name)
@@ -296,90 +299,16 @@ class Robot:
             cols.append(torch.cat([torch.linalg.cross(z, pose[..., :3, 3] - p, dim=-1), z], dim=-1))
         return pose, torch.stack(cols, dim=-1)
 
-    # ------------------------------------------------------------------ IK
+    # ------------------------------------------------------------------ IK (gpd_viz.ik)
 
     def ik(self, position, quaternion_xyzw, link: str = "panda_hand", seeds: torch.Tensor | None = None,
-           num_seeds: int = 64, near: torch.Tensor | None = None, valid=None, generator: torch.Generator | None = None,
-           iterations: int = 150, pos_tol: float = 1e-3, rot_tol: float = 1e-2) -> torch.Tensor:
-        """Joint configuration reaching a pose, within limits.
-
-        Damped least squares from many seeds at once (the given ``seeds``, then random
-        ones within limits). Among converged solutions, those for which
-        ``valid(q (K, 7)) -> bool (K,)`` holds (e.g. collision-free) are preferred, and
-        the one nearest ``near`` (default: the first seed) is returned, shape (7,).
-        Raises :class:`IKError` when no seed converges.
-        """
-        solutions = self.ik_solutions(position, quaternion_xyzw, link, seeds, num_seeds, generator,
-                                      iterations, pos_tol, rot_tol)
-        if solutions.shape[0] == 0:
-            raise IKError(f"no IK solution for {link} at position {list(map(float, position))} "
-                          f"within joint limits ({num_seeds} seeds)")
-        if valid is not None:
-            ok = valid(solutions)
-            if not bool(ok.any()):
-                raise IKError(f"{solutions.shape[0]} IK solutions for {link} reach the pose, but none is valid "
-                              "(all in collision)")
-            solutions = solutions[ok]
-        reference = near if near is not None else (seeds[0] if seeds is not None and len(seeds) else solutions[0])
-        distance = (solutions - reference.to(solutions)).abs().sum(-1)
-        return solutions[distance.argmin()]
-
-    def ik_solutions(self, position, quaternion_xyzw, link: str = "panda_hand", seeds: torch.Tensor | None = None,
-                     num_seeds: int = 64, generator: torch.Generator | None = None, iterations: int = 150,
-                     pos_tol: float = 1e-3, rot_tol: float = 1e-2) -> torch.Tensor:
-        """All converged IK solutions (K, 7) within limits, from given + random seeds."""
-        position = torch.as_tensor(position, dtype=self.dtype, device=self.device)[None]
-        quaternion = torch.as_tensor(quaternion_xyzw, dtype=self.dtype, device=self.device)[None]
-        given = None if seeds is None else torch.as_tensor(seeds, dtype=self.dtype, device=self.device).reshape(1, -1, 7)
-        q, done = self.ik_batch(position, quaternion, link, given, num_seeds, generator, iterations, pos_tol, rot_tol)
-        return q[0][done[0]]
+           near: torch.Tensor | None = None, valid=None, generator: torch.Generator | None = None,
+           **options) -> torch.Tensor:
+        """:func:`gpd_viz.ik.solve`; ``options`` are the other :class:`~gpd_viz.ik.IKOptions` fields."""
+        return ik.solve(self, position, quaternion_xyzw, seeds, near, valid, generator, IKOptions(link, **options))
 
     def ik_batch(self, positions: torch.Tensor, quaternions_xyzw: torch.Tensor, link: str = "panda_hand",
-                 seeds: torch.Tensor | None = None, num_seeds: int = 64, generator: torch.Generator | None = None,
-                 iterations: int = 150, pos_tol: float = 1e-3, rot_tol: float = 1e-2
-                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        """IK for M targets at once: positions (M, 3), quaternions (M, 4), optional seeds (M, G, 7).
-
-        Each target gets its G seeds plus random ones within limits, num_seeds in all.
-        Damped least squares, dq = J^T (J J^T + lambda I)^-1 e, steps clamped to 0.5 rad
-        and the result to the joint limits. Returns q (M, K, 7) and converged (M, K).
-        """
-        opts = dict(dtype=self.dtype, device=self.device)
-        m = positions.shape[0]
-        given = torch.zeros(m, 0, 7, **opts) if seeds is None else seeds.to(**opts)
-        count = max(num_seeds, given.shape[1])
-        random = torch.rand(m, count - given.shape[1], 7, generator=generator, **opts)
-        q = self.clamp(torch.cat([given, self.lower + (self.upper - self.lower) * random], dim=1)).reshape(-1, 7)
-        target_p = positions.to(**opts).repeat_interleave(count, dim=0)  # (M K, 3)
-        target_r = quaternion_xyzw_to_matrix(quaternions_xyzw.to(**opts)).repeat_interleave(count, dim=0)
-        damping = 1e-2 * torch.eye(6, **opts)
-        for _ in range(iterations):
-            pose, jac = self.jacobian(q, link)
-            error = _pose_error(pose, target_p, target_r)  # (M K, 6)
-            step = (jac.transpose(-1, -2) @ torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping,
-                                                                error[..., None]))[..., 0]
-            q = self.clamp(q + step.clamp(-0.5, 0.5))
-        error = _pose_error(self.link_pose(q, link), target_p, target_r)
-        done = (error[:, :3].norm(dim=-1) < pos_tol) & (error[:, 3:].norm(dim=-1) < rot_tol)
-        return q.reshape(m, count, 7), done.reshape(m, count)
-
-
-def _pose_error(pose: torch.Tensor, target_p: torch.Tensor, target_r: torch.Tensor) -> torch.Tensor:
-    """(K, 4, 4) -> (K, 6): position error and rotation error (axis * angle) in the world frame."""
-    dp = target_p - pose[:, :3, 3]
-    r = target_r @ pose[:, :3, :3].transpose(-1, -2)
-    return torch.cat([dp, _log_so3(r)], dim=-1)
-
-
-def _log_so3(r: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices (..., 3, 3) -> rotation vectors (..., 3), robust near 0 and pi."""
-    from .geometry import matrix_to_quaternion_xyzw
-
-    q = matrix_to_quaternion_xyzw(r)
-    q = torch.where(q[..., 3:] < 0, -q, q)  # shortest rotation
-    v, w = q[..., :3], q[..., 3]
-    norm = v.norm(dim=-1)
-    angle = 2 * torch.atan2(norm, w)
-    scale = torch.where(norm > 1e-7, angle / norm.clamp_min(1e-12), 2.0 / w.clamp_min(1e-12))
-    return v * scale[..., None]
-
+                 seeds: torch.Tensor | None = None, generator: torch.Generator | None = None,
+                 **options) -> tuple[torch.Tensor, torch.Tensor]:
+        """:func:`gpd_viz.ik.solve_batch`; ``options`` are the other :class:`~gpd_viz.ik.IKOptions` fields."""
+        return ik.solve_batch(self, positions, quaternions_xyzw, seeds, generator, IKOptions(link, **options))

@@ -6,7 +6,7 @@ quaternions in x y z w order). The JSON format is documented in
 field and raise :class:`SceneError` naming the file, the field and the problem.
 
 This module knows only the format; whether joints are within the robot's limits
-or the start collides is judged by :mod:`gpd_viz.problems`, which has the robot.
+or the start collides is judged by :mod:`gpd_viz.validity`, which has the robot.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from typing import Any, Union
 FORMAT = "gpd_viz.scene/1"
 ARM_DOF = 7
 DEFAULT_FINGER_OPENING = 0.04  # per finger joint: the URDF's upper limit, hand fully open
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")  # held at the finger opening
 DEFAULT_GOAL_LINK = "panda_hand"
 
 Vec3 = tuple[float, float, float]

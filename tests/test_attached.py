@@ -3,6 +3,7 @@
 import numpy as np
 import torch
 
+from gpd_viz._silence import import_pybullet
 from gpd_viz.collision import ExactChecker, SphereChecker
 from gpd_viz.costs import PRESETS, guide_costs
 from gpd_viz.robot import READY, Robot, box_spheres
@@ -91,9 +92,9 @@ def test_held_poses_match_the_pybullet_body():
     q = np.array([0.4, -0.3, 0.2, -2.0, 0.5, 1.8, -0.4])
     with ExactChecker(scene, robot) as exact:
         exact.collision(q)
-        held = exact._held[0][0]
-        position, quaternion = exact._pb.getBasePositionAndOrientation(held, physicsClientId=exact.client)
-        rotation = np.array(exact._pb.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+        held, pb = exact.held_bodies[0].body, import_pybullet()
+        position, quaternion = pb.getBasePositionAndOrientation(held, physicsClientId=exact.client)
+        rotation = np.array(pb.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
     pose = robot.held_poses(torch.tensor(q)).numpy()
     assert pose.shape == (1, 4, 4)
     assert np.allclose(pose[0, :3, 3], position, atol=1e-6)
