@@ -55,10 +55,9 @@ def parse_args(argv=None) -> argparse.Namespace:
 if __name__ == "__main__":
     args = parse_args()
     # After parsing: --help should not wait for torch and viser to import.
-    from gpd_viz.planners import DEFAULT_CHECKPOINTS, Options
+    from gpd_viz.planners import Options, checkpoint_paths
 
-    checkpoints = {**DEFAULT_CHECKPOINTS, **({"polynomial": args.checkpoint} if args.checkpoint else {}),
-                   **({"waypoint": args.waypoint_checkpoint} if args.waypoint_checkpoint else {})}
+    checkpoints = checkpoint_paths(args.checkpoint, args.waypoint_checkpoint)
     options = Options(samples=args.samples, seed=args.seed, checkpoints=checkpoints, steps=args.steps)
     if args.headless:
         from gpd_viz.viz.headless import record

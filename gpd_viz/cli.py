@@ -1,7 +1,7 @@
 """``python -m gpd_viz <command>`` (also installed as ``gpd-viz``).
 
-Exit codes: 0 success, 1 the command ran and found a problem (e.g. invalid
-problems), 2 bad input (unreadable file, bad option).
+Exit codes (:mod:`gpd_viz.exit_codes`): 0 success, 1 the command ran and found a
+problem (e.g. invalid problems), 2 bad input (unreadable file, bad option).
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ import os
 import sys
 import time
 from collections import defaultdict
+
+from .exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_PROBLEM, EXIT_USAGE
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -42,7 +44,7 @@ def _check(args: argparse.Namespace) -> int:
     good = sum(c[0] for c in counts.values())
     total = sum(c[1] for c in counts.values()) + len(errors)
     print(f"valid: {good}/{total}")
-    return 0 if good == total else 1
+    return EXIT_OK if good == total else EXIT_PROBLEM
 
 
 def _datagen(args: argparse.Namespace) -> int:
@@ -56,7 +58,7 @@ def _datagen(args: argparse.Namespace) -> int:
         summary = run(config, args.out, args.workers, args.ray_address, progress=not args.quiet)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     seconds = time.perf_counter() - t0
     accepted = summary.get("accepted", 0)
     tried = sum(summary.get(k, 0) for k in ("accepted", "plan_failed", "fit_collides", "jerk"))
@@ -69,7 +71,7 @@ def _datagen(args: argparse.Namespace) -> int:
         print(f"  fit error (rad): max {summary['fit_error_max']:.4f}, p99 {summary['fit_error_p99']:.4f}")
     print(f"  this run: {seconds:.0f} s; generation time over all shards {summary.get('seconds', 0):.0f} worker-s, "
           f"{accepted / max(summary.get('seconds', 1e-9), 1e-9):.2f} accepted per worker-s")
-    return 0
+    return EXIT_OK
 
 
 def _testset(args: argparse.Namespace) -> int:
@@ -82,11 +84,11 @@ def _testset(args: argparse.Namespace) -> int:
     if unknown or args.per_family <= 0:
         print(f"error: unknown family {', '.join(unknown)}" if unknown else "error: --per-family must be positive",
               file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     solvable = make_test_set(args.out, args.per_family, families, args.time_limit, progress=not args.quiet)
     for family, count in solvable.items():
         print(f"{family}: {count}/{args.per_family} known solvable")
-    return 0
+    return EXIT_OK
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -95,7 +97,7 @@ def _bench(args: argparse.Namespace) -> int:
 
     from .bench import format_tables, run
     from .importers import load_problems
-    from .planners import Options, get_planner, load_model
+    from .planners import Options, checkpoint_paths, get_planner, load_model
 
     try:
         planners = [get_planner(n.strip()) for n in args.planners.split(",") if n.strip()]
@@ -105,16 +107,13 @@ def _bench(args: argparse.Namespace) -> int:
             raise ValueError(f"--limit must be positive, got {args.limit}")
         if args.samples <= 0:
             raise ValueError(f"--samples must be positive, got {args.samples}")
-        checkpoints = {"polynomial": Path(args.checkpoint)} if args.checkpoint else {}
-        if args.waypoint_checkpoint:
-            checkpoints["waypoint"] = Path(args.waypoint_checkpoint)
         options = Options(samples=args.samples, seed=args.seed, rrt_time=args.rrt_time, device=args.device,
-                          checkpoints=checkpoints)
+                          checkpoints=checkpoint_paths(args.checkpoint, args.waypoint_checkpoint))
         for space in dict.fromkeys(p.space for p in planners if p.space):
             load_model(space, options)  # a missing or wrong checkpoint stops the run before it starts
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     out = Path(args.json) if args.json else None
     if out is not None:
         try:
@@ -123,7 +122,7 @@ def _bench(args: argparse.Namespace) -> int:
             out.with_suffix(".tmp").unlink()
         except OSError as e:
             print(f"error: {out}: cannot write ({e.strerror or e})", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     errors: list = []
     problems = []
     for path in args.problems:
@@ -136,7 +135,7 @@ def _bench(args: argparse.Namespace) -> int:
         print(f"error: {e}", file=sys.stderr)
     if not problems:
         print("error: no problems to run", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
 
     from tqdm import tqdm
 
@@ -154,7 +153,7 @@ def _bench(args: argparse.Namespace) -> int:
             tmp.replace(out)
     bar.close()
     print(format_tables(records))
-    return 0
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -229,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.run(args)
     except SceneError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED

@@ -37,6 +37,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
+from ..exit_codes import EXIT_OK, EXIT_USAGE
 from .checkpoint import TRAIN_STATE_FORMAT, atomic_save, read_torch_file, save_checkpoint, write_model_card
 from .dataset import Normalisation, load_dataset
 from .denoiser import SPACES, ModelConfig, TemporalUNet, default_config, parameter_count
@@ -230,7 +231,7 @@ def _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, wo
         "steps": step,
         "final_loss": float(np.mean(losses[-LOSS_WINDOW:])),
         "date": datetime.date.today().isoformat(),
-        "space": config.space,
+        "space": config.space.value,
         "parameters": parameter_count(model),
         "batch_size": batch_size,
         "lr": lr,
@@ -304,8 +305,8 @@ def _run(args: argparse.Namespace) -> int:
                        resume=not args.fresh, quiet=args.quiet)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if result.card is not None:
         print(f"wrote {result.checkpoint} (step {result.step}, loss {np.mean(result.losses[-LOSS_WINDOW:]):.4f}) "
               f"and {result.card}")
-    return 0
+    return EXIT_OK

@@ -20,12 +20,11 @@ import numpy as np
 import viser
 
 from ..costs import warm_up
+from ..exit_codes import EXIT_USAGE
 from ..planners import Options, load_model
 from ..scene import JointGoal, Scene, SceneError, load_scene
 from .run_panel import RunPanel
 from .scene_view import PreparedScene, SceneView, frame_camera, prepare
-
-EXIT_USAGE = 2
 
 
 class StartupError(Exception):
