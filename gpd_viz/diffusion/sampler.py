@@ -26,7 +26,7 @@ from .. import bernstein
 from ..collision import SphereChecker
 from ..costs import Guide, guide_costs_and_gradient
 from .dataset import Normalisation
-from .denoiser import TemporalUNet
+from .denoiser import Space, TemporalUNet
 from .prior import denoise_step, fix_endpoints
 from .schedule import Schedule
 
@@ -43,8 +43,9 @@ class Step:
     """
 
     def __init__(self, t: int, x: torch.Tensor, q: torch.Tensor, grad: torch.Tensor, update: torch.Tensor,
-                 evaluate: Callable[[], tuple[dict[str, torch.Tensor], torch.Tensor]]):
+                 evaluate: Callable[[], tuple[dict[str, torch.Tensor], torch.Tensor]], space: Space):
         self.t = t  # T .. 0; the record at t holds the state x_t
+        self.space = space  # the model's: what x holds
         self.x = x  # (G, N, 7, L) radians: control points (polynomial) or waypoints (waypoint)
         self.q = q  # (G, N, H, 7) decoded waypoints
         self.grad = grad  # (G, N, 7, L) d cost / d x in radians (zero at t = 0 and without guidance)
@@ -73,19 +74,19 @@ class Step:
         return self._evaluated()[1]
 
 
-def decode(x: torch.Tensor, space: str, horizon: int = bernstein.HORIZON) -> torch.Tensor:
+def decode(x: torch.Tensor, space: Space | str, horizon: int = bernstein.HORIZON) -> torch.Tensor:
     """(..., 7, L) radians -> (..., H, 7) waypoints."""
-    q = bernstein.decode(x, horizon) if space == "polynomial" else x
+    q = bernstein.decode(x, horizon) if space == Space.POLYNOMIAL else x
     return q.transpose(-1, -2)
 
 
-def decode_gradient(grad_q: torch.Tensor, space: str, length: int) -> torch.Tensor:
+def decode_gradient(grad_q: torch.Tensor, space: Space | str, length: int) -> torch.Tensor:
     """The chain rule through :func:`decode`: d J / d q (..., H, 7) -> d J / d x (..., 7, L).
 
     For control points q = (alpha B)^T, so d J / d alpha = (d J / d q)^T B^T: the B^T preconditioning.
     """
     grad = grad_q.transpose(-1, -2)
-    if space != "polynomial":
+    if space != Space.POLYNOMIAL:
         return grad
     return grad @ bernstein.basis(length - 1, grad.shape[-1], grad.dtype, grad.device).T
 
@@ -133,10 +134,10 @@ def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normali
             norm = grad_n.flatten(-2).norm(dim=-1)[..., None, None].clamp_min(1e-9)
             update = -lam * grad_n / norm  # normalised units: each guide's step has size lambda
         yield Step(t + 1, x_rad, q, zeros if grad is None else grad, zeros if update is None else update * scale,
-                   costs)
+                   costs, space)
         x = fix_endpoints(denoise_step(model, schedule, x, t, generator, guidance=update), start_n, goal_n)
         if not torch.isfinite(x).all():
             bad = (~torch.isfinite(x)).flatten(1).any(-1).nonzero()[:, 0].tolist()
             raise SamplerError(f"non-finite values at diffusion step {t} in guide(s) {bad}")
     x_rad, q, _, costs = evaluate(x, False)
-    yield Step(0, x_rad, q, zeros, zeros, costs)
+    yield Step(0, x_rad, q, zeros, zeros, costs, space)

@@ -19,9 +19,14 @@ from ..diffusion.sampler import Step, decode
 from ..planners import Context
 
 HAND = "panda_hand"
-# Gradient arrows start at these waypoints of each decoded trajectory: the ends are fixed
-# (no update there), and ten arrows per sample keep 7 guides x 32 samples readable.
-ARROW_WAYPOINTS = np.linspace(4, 45, 10).round().astype(int)
+ARROWS = 10  # gradient arrows per sample: ten keep 7 guides x 32 samples readable
+
+
+def arrow_waypoints(horizon: int) -> np.ndarray:
+    """The waypoints of a decoded trajectory (H of them) where gradient arrows start: evenly spread, a
+    twelfth of the way in from either end, which is fixed (no update there); 4..45 for H = 50."""
+    edge = (horizon - 1) // 12
+    return np.linspace(edge, horizon - 1 - edge, min(ARROWS, horizon)).round().astype(int)
 
 
 @dataclass(frozen=True)
@@ -31,7 +36,7 @@ class StepFrame:
     t: int
     control: np.ndarray  # (G, N, L, 3) hand positions of the control configurations
     paths: np.ndarray  # (G, N, H, 3) hand positions along the decoded trajectories
-    arrow_from: np.ndarray  # (G, N, A, 3) hand at ARROW_WAYPOINTS of the trajectory
+    arrow_from: np.ndarray  # (G, N, A, 3) hand at the trajectory's arrow_waypoints
     arrow_to: np.ndarray  # (G, N, A, 3) the same once the guide's update is applied
     cost: np.ndarray  # (G, N) each guide's cost of its own samples
     colliding: np.ndarray  # (G, N) bool, sphere model
@@ -56,8 +61,8 @@ def hand_positions(context: Context, q: torch.Tensor) -> np.ndarray:
 
 def frame_from_step(context: Context, step: Step) -> StepFrame:
     g, n, _, length = step.x.shape
-    space = "polynomial" if length < step.q.shape[2] else "waypoint"
-    moved = decode(step.x + step.update, space)[:, :, ARROW_WAYPOINTS]  # (G, N, A, 7)
+    arrows = arrow_waypoints(step.q.shape[2])
+    moved = decode(step.x + step.update, step.space)[:, :, arrows]  # (G, N, A, 7)
     # One FK call for control configurations, trajectories and moved waypoints.
     joints = torch.cat([step.x.transpose(-1, -2), step.q, moved], dim=2)
     hands = hand_positions(context, joints)
@@ -67,7 +72,7 @@ def frame_from_step(context: Context, step: Step) -> StepFrame:
     ranking = step.colliding.flatten().double() * (1 + step.cost.flatten().max()) + step.cost.flatten()
     flat = int(ranking.argmin())
     best = (flat // n, flat % n)
-    return StepFrame(step.t, control, paths, paths[:, :, ARROW_WAYPOINTS], arrow_to, step.cost.cpu().numpy(),
+    return StepFrame(step.t, control, paths, paths[:, :, arrows], arrow_to, step.cost.cpu().numpy(),
                      step.colliding.cpu().numpy(), best, step.q[best].double().cpu().numpy())
 
 
