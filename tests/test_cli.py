@@ -5,7 +5,7 @@ import sys
 import pytest
 
 from conftest import ROOT, SCENES, benchmarks_or_skip
-from test_scene import VALID
+from utils import VALID
 
 
 def run(*args):

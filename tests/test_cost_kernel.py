@@ -9,32 +9,11 @@ import numba
 import pytest
 import torch
 
-from conftest import SCENES
-from gpd_viz import bernstein, cost_kernel
+from gpd_viz import cost_kernel
 from gpd_viz.collision import SphereChecker
 from gpd_viz.costs import PRESETS, guide_costs_and_collisions, guide_costs_and_gradient
 from gpd_viz.robot import Robot
-from gpd_viz.scene import Cylinder, Sphere, load_scene
-
-
-def _scene(name: str):
-    scene = load_scene(SCENES / name)
-    if name == "dresser.json":  # every obstacle kind: add a sphere and a tilted cylinder near the drawers
-        extra = (Sphere("ball", (0.55, 0.1, 0.45), 0.06),
-                 Cylinder("can", (0.5, -0.15, 0.35), (0.3, 0.0, 0.0, 0.954), 0.04, 0.2))
-        scene = dataclasses.replace(scene, obstacles=scene.obstacles + extra)
-    return scene
-
-
-def _trajectories(scene, guides: int, samples: int, noise: float, dtype: torch.dtype, seed: int = 0):
-    """(G, N, 50, 7) polynomials scattered about the straight start-goal line."""
-    g = torch.Generator().manual_seed(seed)
-    start = torch.tensor(scene.start, dtype=torch.float64)
-    goal = torch.tensor(scene.goal.joints if hasattr(scene.goal, "joints") else scene.start, dtype=torch.float64)
-    line = start[:, None] + (goal - start)[:, None] * torch.linspace(0, 1, 8, dtype=torch.float64)
-    alpha = line + noise * torch.randn(guides, samples, 7, 8, generator=g, dtype=torch.float64)
-    alpha[..., 0], alpha[..., -1] = start, goal
-    return (alpha @ bernstein.basis(dtype=torch.float64)).transpose(-1, -2).to(dtype).contiguous()
+from utils import kernel_scene, scattered_trajectories
 
 
 def _reference(checker, guides, q):
@@ -48,10 +27,10 @@ def _reference(checker, guides, q):
 @pytest.mark.parametrize("noise", [0.05, 0.5])
 def test_kernel_matches_the_reference_in_float64(name, noise):
     """Same terms, flags and gradients as the eager implementation to rounding, with every guide kind."""
-    scene = _scene(name)
+    scene = kernel_scene(name)
     checker = SphereChecker(scene, Robot(dtype=torch.float64, attached=scene.robot.attached))
     guides = PRESETS["7g"]
-    q = _trajectories(scene, len(guides), 12, noise, torch.float64)
+    q = scattered_trajectories(scene, len(guides), 12, noise, torch.float64)
     ref_terms, ref_colliding, ref_grad = _reference(checker, guides, q)
     terms, colliding, grad = guide_costs_and_gradient(checker, guides, q)
     assert ref_terms["collision"].gt(0).float().mean() > 0.3  # the scene is touched, not just cleared
@@ -68,9 +47,9 @@ def test_kernel_matches_the_reference_in_float64(name, noise):
 def test_kernel_matches_the_reference_in_float32():
     """The planner's float32: the kernel (float64 inside) is within 1e-5 of the reference computed in float64
     on the same float32 trajectories, where the float32 reference itself is only about 3e-5 close."""
-    scene = _scene("dresser.json")
+    scene = kernel_scene("dresser.json")
     guides = PRESETS["7g"]
-    q = _trajectories(scene, len(guides), 16, 0.2, torch.float32, seed=3)
+    q = scattered_trajectories(scene, len(guides), 16, 0.2, torch.float32, seed=3)
     exact_terms, _, exact_grad = _reference(SphereChecker(scene, Robot(dtype=torch.float64)), guides, q.double())
     terms, colliding, grad = guide_costs_and_gradient(SphereChecker(scene, Robot()), guides, q)
     assert terms["total"].dtype == torch.float32 and grad.dtype == torch.float32
@@ -80,10 +59,10 @@ def test_kernel_matches_the_reference_in_float32():
 
 
 def test_kernel_gradient_matches_finite_differences():
-    scene = _scene("dresser.json")
+    scene = kernel_scene("dresser.json")
     checker = SphereChecker(scene, Robot(dtype=torch.float64))
     guides = PRESETS["7g"]
-    q = _trajectories(scene, len(guides), 3, 0.3, torch.float64, seed=5)
+    q = scattered_trajectories(scene, len(guides), 3, 0.3, torch.float64, seed=5)
     _, _, grad = guide_costs_and_gradient(checker, guides, q)
     direction = torch.randn(q.shape, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
     eps = 1e-6
@@ -96,9 +75,9 @@ def test_kernel_gradient_matches_finite_differences():
 
 
 def test_empty_scene_and_bad_shapes():
-    scene = dataclasses.replace(_scene("tabletop.json"), obstacles=())
+    scene = dataclasses.replace(kernel_scene("tabletop.json"), obstacles=())
     checker = SphereChecker(scene, Robot())
-    q = _trajectories(scene, 1, 4, 0.3, torch.float32)
+    q = scattered_trajectories(scene, 1, 4, 0.3, torch.float32)
     terms, colliding, grad = guide_costs_and_gradient(checker, PRESETS["1g"], q)
     ref_terms, ref_colliding, ref_grad = _reference(checker, PRESETS["1g"], q)
     assert terms["collision"].abs().sum() == 0 and not colliding.any()
@@ -110,9 +89,9 @@ def test_empty_scene_and_bad_shapes():
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 def test_cuda_tensors_give_the_cpu_values():
-    scene = _scene("dresser.json")
+    scene = kernel_scene("dresser.json")
     guides = PRESETS["7g"]
-    q = _trajectories(scene, len(guides), 8, 0.2, torch.float32)
+    q = scattered_trajectories(scene, len(guides), 8, 0.2, torch.float32)
     cpu = guide_costs_and_gradient(SphereChecker(scene, Robot()), guides, q)
     cuda = guide_costs_and_gradient(SphereChecker(scene, Robot(device="cuda")), guides, q.cuda())
     assert torch.allclose(cuda[0]["total"].cpu(), cpu[0]["total"], rtol=1e-4, atol=1e-7)
@@ -123,14 +102,14 @@ def test_cuda_tensors_give_the_cpu_values():
 THREADS_SCRIPT = """
 import sys, torch
 sys.path.insert(0, {tests!r})
-from test_cost_kernel import _scene, _trajectories
+from utils import kernel_scene, scattered_trajectories
 from gpd_viz import cost_kernel
 from gpd_viz.collision import SphereChecker
 from gpd_viz.costs import PRESETS, guide_costs_and_gradient
 from gpd_viz.robot import Robot
-scene = _scene("dresser.json")
+scene = kernel_scene("dresser.json")
 checker = SphereChecker(scene, Robot())
-q = _trajectories(scene, 7, 5, 0.3, torch.float32, seed=2)
+q = scattered_trajectories(scene, 7, 5, 0.3, torch.float32, seed=2)
 one = guide_costs_and_gradient(checker, PRESETS["7g"], q)
 cost_kernel.set_threads(2)
 two = guide_costs_and_gradient(checker, PRESETS["7g"], q)

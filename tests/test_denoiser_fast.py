@@ -9,7 +9,9 @@ from conftest import ROOT
 from gpd_viz.diffusion import ModelConfig, TemporalUNet, cosine_schedule, denoise_step, load_checkpoint
 from gpd_viz.diffusion.denoiser import FastUNet
 from gpd_viz.diffusion.train import _train_step
-from test_diffusion import SMALL, one_thread  # noqa: F401 (one_thread is an autouse fixture)
+from utils import SMALL
+
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 CHECKPOINTS = [ROOT / "checkpoints" / "gpd_panda.pt", ROOT / "checkpoints" / "waypoint_panda.pt"]
 MIXED = ModelConfig(space="waypoint", length=32, base=16, mults=(1, 1, 1))  # lengths 32, 16, 8: convs and matrices

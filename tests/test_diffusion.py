@@ -12,17 +12,9 @@ from gpd_viz.diffusion import (ModelConfig, Normalisation, TemporalUNet, cosine_
                                denoise_step, load_checkpoint, load_dataset, load_training_arrays, parameter_count,
                                prior_steps, sample_prior, save_checkpoint, write_model_card)
 from gpd_viz.diffusion.checkpoint import FORMAT, TRAIN_STATE_FORMAT
+from utils import SMALL
 
-SMALL = ModelConfig(base=8, groups=4, mults=(1, 2), time_dim=16)  # fast enough for every test
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """One intra-op thread: on a busy 2-core machine, two OpenMP threads make small ops ~100x slower."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def write_lines(directory, n=64, shards=2, noise=0.02, seed=0):

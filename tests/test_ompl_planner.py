@@ -2,22 +2,11 @@ import subprocess
 import sys
 
 import numpy as np
-import torch
 
 from gpd_viz.collision import ExactChecker
 from gpd_viz.ompl_planner import plan
-from gpd_viz.robot import READY, Robot
-from gpd_viz.scene import Box, JointGoal, Scene
-
-GOAL = np.array(READY) + np.array([1.5, 0.3, 0, 0.4, 0, 0, 0])
-
-
-def wall_scene():
-    """A wall in the straight-line path of the hand between start and goal."""
-    robot = Robot()
-    mid = robot.link_pose(torch.tensor((np.array(READY) + GOAL) / 2, dtype=torch.float32))[:3, 3].tolist()
-    return Scene("wall", (Box("wall", tuple(mid), (0, 0, 0.38268343, 0.92387953), (0.04, 0.3, 0.5)),),
-                 READY, JointGoal(tuple(GOAL)))
+from gpd_viz.robot import READY
+from utils import GOAL, wall_scene
 
 
 def test_rrt_connect_finds_a_valid_path_around_a_wall():

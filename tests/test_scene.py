@@ -9,21 +9,7 @@ from hypothesis import strategies as st
 from conftest import SCENES
 from gpd_viz.scene import (Box, Cylinder, JointGoal, PoseGoal, SceneError, Sphere, load_scene, save_scene,
                            scene_from_dict, scene_to_dict)
-
-VALID = {
-    "name": "demo",
-    "robot": {"finger_opening": 0.04},
-    "obstacles": [
-        {"type": "box", "name": "table", "position": [0.6, 0, -0.01], "quaternion_xyzw": [0, 0, 0, 1],
-         "size": [0.8, 1.2, 0.02]},
-        {"type": "cylinder", "name": "can", "position": [0.5, 0.2, 0.1], "quaternion_xyzw": [0, 0, 0, 1],
-         "radius": 0.05, "height": 0.2},
-        {"type": "sphere", "name": "ball", "position": [0.4, -0.3, 0.2], "radius": 0.05},
-    ],
-    "start": [0, -0.785, 0, -2.356, 0, 1.571, 0.785],
-    "goal": {"joints": [0.3, -0.5, 0, -2.0, 0, 1.6, 0.785]},
-}
-
+from utils import VALID
 
 def error_of(data, tmp_path=None) -> SceneError:
     with pytest.raises(SceneError) as info:

@@ -11,7 +11,7 @@ from gpd_viz.robot import READY, Robot
 from gpd_viz.scene import load_scene
 from gpd_viz.smoothing import SMOOTHING_DEGREES, fit_path, jerk, repair, resample
 from gpd_viz.stitching import Smoothed, StitchResult, stitch_steps
-from test_ompl_planner import GOAL, wall_scene
+from utils import GOAL, wall_scene
 
 
 def test_resample_is_even_by_arc_length_and_keeps_ends():

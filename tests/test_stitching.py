@@ -1,11 +1,12 @@
 import numpy as np
+import pytest
 
 from gpd_viz.collision import ExactChecker
 from gpd_viz.ompl_planner import plan
 from gpd_viz.robot import READY
 from gpd_viz.smoothing import resample
-from gpd_viz.stitching import Segment, StitchAttempt, WindowCheck, stitch, stitch_steps
-from test_ompl_planner import GOAL, wall_scene
+from gpd_viz.stitching import Segment, SegmentKind, StitchAttempt, WindowCheck, stitch, stitch_steps
+from utils import GOAL, wall_scene
 
 
 def test_stitching_repairs_the_cheapest_colliding_candidate():
@@ -45,3 +46,14 @@ def test_free_candidate_is_one_segment():
         result = stitch(checker, detour[None], np.zeros(1))
         assert result.success and [s.kind for s in result.segments] == ["candidate"]
         assert result.segments[0].first == 0 and result.segments[0].last == 49
+
+
+def test_segment_kinds_and_their_fields_are_checked():
+    path = np.zeros((2, 7))
+    assert Segment("stitch", path).kind is SegmentKind.STITCH and Segment("stitch", path).kind == "stitch"
+    with pytest.raises(ValueError, match="segment kind must be one of candidate, stitch, got 'stich'"):
+        Segment("stich", path)
+    with pytest.raises(ValueError, match="a candidate segment needs first, last"):
+        Segment(SegmentKind.CANDIDATE, path, 0)
+    with pytest.raises(ValueError, match="a stitch segment has no candidate, first or last"):
+        Segment(SegmentKind.STITCH, path, 0, 0, 1)
