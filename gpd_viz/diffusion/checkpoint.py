@@ -13,6 +13,7 @@ Only tensors, lists, dicts, str, int, float and bool, so loading runs no pickled
 from __future__ import annotations
 
 import os
+from enum import Enum
 from pathlib import Path
 
 import torch
@@ -32,9 +33,18 @@ def save_checkpoint(path: str | Path, ema_state_dict: dict[str, torch.Tensor], c
         "config": config.to_dict(),
         "ema_state_dict": {k: v.detach().cpu() for k, v in ema_state_dict.items()},
         "normalisation": normalisation.to_dict(),
-        "card": card,
+        "card": _plain(card),
     }
     return atomic_save(checkpoint, path)
+
+
+def _plain(value):
+    """``value`` with enums (Space: str subclasses, which weights_only loading refuses) as their strings."""
+    if isinstance(value, dict):
+        return {_plain(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value)
+    return value.value if isinstance(value, Enum) else value
 
 
 def atomic_save(obj: dict, path: str | Path) -> Path:

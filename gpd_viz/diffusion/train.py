@@ -231,7 +231,7 @@ def _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, wo
         "steps": step,
         "final_loss": float(np.mean(losses[-LOSS_WINDOW:])),
         "date": datetime.date.today().isoformat(),
-        "space": config.space.value,
+        "space": config.space,
         "parameters": parameter_count(model),
         "batch_size": batch_size,
         "lr": lr,
