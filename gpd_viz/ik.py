@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -65,7 +65,7 @@ def solve(robot: Robot, position, quaternion_xyzw, seeds: torch.Tensor | None = 
 def solutions(robot: Robot, position, quaternion_xyzw, seeds: torch.Tensor | None = None,
               generator: torch.Generator | None = None, options: IKOptions = IKOptions()) -> torch.Tensor:
     """All converged solutions (K, 7) for one pose, from the given and random seeds."""
-    opts = dict(dtype=robot.dtype, device=robot.device)
+    opts: dict[str, Any] = dict(dtype=robot.dtype, device=robot.device)
     position = torch.as_tensor(position, **opts)[None]
     quaternion = torch.as_tensor(quaternion_xyzw, **opts)[None]
     given = None if seeds is None else torch.as_tensor(seeds, **opts).reshape(1, -1, 7)
@@ -80,7 +80,7 @@ def solve_batch(robot: Robot, positions: torch.Tensor, quaternions_xyzw: torch.T
 
     Returns q (M, K, 7) and converged (M, K), K = max(num_seeds, G).
     """
-    opts = dict(dtype=robot.dtype, device=robot.device)
+    opts: dict[str, Any] = dict(dtype=robot.dtype, device=robot.device)
     m = positions.shape[0]
     given = torch.zeros(m, 0, 7, **opts) if seeds is None else seeds.to(**opts)
     count = max(options.num_seeds, given.shape[1])
