@@ -1,7 +1,5 @@
 """Schedule, denoiser, data set, normalisation, checkpoints and unguided sampling of the prior."""
 
-import json
-
 import numpy as np
 import pytest
 import torch
@@ -12,25 +10,9 @@ from gpd_viz.diffusion import (ModelConfig, Normalisation, TemporalUNet, cosine_
                                denoise_step, load_checkpoint, load_dataset, load_training_arrays, parameter_count,
                                prior_steps, sample_prior, save_checkpoint, write_model_card)
 from gpd_viz.diffusion.checkpoint import FORMAT, TRAIN_STATE_FORMAT
-from utils import SMALL
+from utils import SMALL, write_lines
 
 pytestmark = pytest.mark.usefixtures("one_thread")
-
-
-def write_lines(directory, n=64, shards=2, noise=0.02, seed=0):
-    """A data set folder of straight joint-space lines (control points evenly spaced) plus noise."""
-    directory.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
-    start, goal = rng.uniform(-1.5, 1.5, (2, n, 7))
-    alpha = start[:, :, None] + (goal - start)[:, :, None] * np.linspace(0, 1, 8)
-    alpha[:, :, 1:-1] += noise * rng.standard_normal((n, 7, 6))
-    alpha = alpha.astype(np.float32)
-    waypoints = bernstein.decode(torch.from_numpy(alpha)).numpy().transpose(0, 2, 1)  # (n, 50, 7)
-    (directory / "dataset.json").write_text(json.dumps({"config": {"families": ["lines"]}}))
-    for k, idx in enumerate(np.array_split(np.arange(n), shards)):
-        np.savez(directory / f"shard_{k:05d}.npz", alpha=alpha[idx], waypoints=waypoints[idx],
-                 scene_id=(idx // 4).astype(np.int64), kind=np.array(["task_task"] * len(idx)))
-    return alpha, waypoints
 
 
 # ----------------------------------------------------------------------------- schedule

@@ -16,7 +16,9 @@ from conftest import ROOT
 from gpd_viz.diffusion import ModelConfig, TemporalUNet, cosine_schedule, load_checkpoint, sample_prior
 from gpd_viz.diffusion.checkpoint import read_torch_file
 from gpd_viz.diffusion.train import register, train
-from test_diffusion import SMALL, one_thread, write_lines  # noqa: F401 (one_thread is an autouse fixture)
+from utils import SMALL, write_lines
+
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 FAST = dict(batch_size=16, lr=1e-3, quiet=True)
 

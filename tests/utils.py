@@ -1,6 +1,7 @@
 """Helpers shared by several test modules (fixtures live in conftest.py)."""
 
 import dataclasses
+import json
 
 import numpy as np
 import torch
@@ -58,3 +59,19 @@ def scattered_trajectories(scene, guides: int, samples: int, noise: float, dtype
     alpha = line + noise * torch.randn(guides, samples, 7, 8, generator=g, dtype=torch.float64)
     alpha[..., 0], alpha[..., -1] = start, goal
     return (alpha @ bernstein.basis(dtype=torch.float64)).transpose(-1, -2).to(dtype).contiguous()
+
+
+def write_lines(directory, n=64, shards=2, noise=0.02, seed=0):
+    """A data set folder of straight joint-space lines (control points evenly spaced) plus noise."""
+    directory.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    start, goal = rng.uniform(-1.5, 1.5, (2, n, 7))
+    alpha = start[:, :, None] + (goal - start)[:, :, None] * np.linspace(0, 1, 8)
+    alpha[:, :, 1:-1] += noise * rng.standard_normal((n, 7, 6))
+    alpha = alpha.astype(np.float32)
+    waypoints = bernstein.decode(torch.from_numpy(alpha)).numpy().transpose(0, 2, 1)  # (n, 50, 7)
+    (directory / "dataset.json").write_text(json.dumps({"config": {"families": ["lines"]}}))
+    for k, idx in enumerate(np.array_split(np.arange(n), shards)):
+        np.savez(directory / f"shard_{k:05d}.npz", alpha=alpha[idx], waypoints=waypoints[idx],
+                 scene_id=(idx // 4).astype(np.int64), kind=np.array(["task_task"] * len(idx)))
+    return alpha, waypoints
