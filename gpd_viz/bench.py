@@ -1,22 +1,29 @@
 """The benchmark: every planner on every problem, judged alike, summarised per problem set.
 
-One :class:`Record` per (planner, problem). An invalid problem (start or goal) is
-recorded as a failure for every planner; an exception inside a planner is
-recorded for that planner and problem, and the run goes on.
+One :class:`Record` per (planner, problem, seed). An invalid problem (start or goal) is
+recorded as a failure for every planner; an exception inside a planner is recorded for
+that planner and problem, and the run goes on. :func:`run_tasks` runs problems in this
+process, in worker processes (one thread each; a worker that dies is recorded as a
+failure of the planners it had not finished, and replaced) or on a Ray cluster.
+Success rates come with Wilson 95% intervals (:func:`wilson`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from .evaluation import jerk, judge, path_length
 from .importers import Problem
-from .planners import Context, Options, Planner, ProblemError
+from .planners import Context, Options, Planner, ProblemError, get_planner
+
+Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
 
 @dataclass(frozen=True)
@@ -31,33 +38,45 @@ class Record:
     path_length: float | None
     jerk: float | None
     failure: str | None
+    seed: int | None = None  # the problem's planning seed; None in records written before seeds were kept
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    @property
+    def key(self) -> tuple:
+        """What a resumed run matches on: (set, problem, planner, seed)."""
+        return (self.set, self.problem, self.planner, self.seed)
+
+    @property
+    def invalid(self) -> bool:
+        return (self.failure or "").startswith("invalid problem")
+
+
+def _failed(problem: Problem, planner: str, seed: int | None, failure: str, total: float = 0.0) -> Record:
+    return Record(planner, problem.set, problem.name, False, 0.0, 0.0, total, None, None, failure, seed)
+
 
 def run_problem(problem: Problem, planners: list[Planner], options: Options) -> Iterator[Record]:
-    """The records of all planners on one problem."""
-    def failed(name: str, failure: str, total: float = 0.0) -> Record:
-        return Record(name, problem.set, problem.name, False, 0.0, 0.0, total, None, None, failure)
-
+    """The records of all planners on one problem, planned with ``options.seed``."""
+    seed = options.seed
     try:
-        context = Context.build(problem.scene, options.device, options.seed)
+        context = Context.build(problem.scene, options.device, seed)
     except ProblemError as e:
-        yield from (failed(p.name, f"invalid problem: {e}") for p in planners)
+        yield from (_failed(problem, p.name, seed, f"invalid problem: {e}") for p in planners)
         return
     with context:
         for planner in planners:
             try:
                 plan = planner.run(context, options)
             except Exception as e:  # one planner's crash must not end the run
-                yield failed(planner.name, f"error: {type(e).__name__}: {e}")
+                yield _failed(problem, planner.name, seed, f"error: {type(e).__name__}: {e}")
                 continue
             failure = plan.failure or judge(context, plan.path)
             ok = failure is None
             yield Record(planner.name, problem.set, problem.name, ok, plan.time_denoise_s, plan.time_stitch_s,
                          plan.time_total_s, path_length(plan.path) if ok else None, jerk(plan.path) if ok else None,
-                         failure)
+                         failure, seed)
 
 
 def run(problems: list[Problem], planners: list[Planner], options: Options) -> Iterator[Record]:
@@ -66,23 +85,213 @@ def run(problems: list[Problem], planners: list[Planner], options: Options) -> I
         yield from run_problem(problem, planners, dataclasses.replace(options, seed=options.seed + k))
 
 
+# ----------------------------------------------------------------------------- tasks and workers
+
+
+@dataclass(frozen=True)
+class Task:
+    """One problem and the planners still to run on it, with the problem's seed."""
+
+    problem: Problem
+    seed: int
+    planners: tuple[str, ...]
+
+
+def make_tasks(problems: list[Problem], planners: list[str], seed: int, done: Iterable[tuple] = ()) -> list[Task]:
+    """Problem k with seed ``seed + k`` and the planners without a record in ``done`` (:attr:`Record.key`)."""
+    done = set(done)
+    tasks = []
+    for k, problem in enumerate(problems):
+        todo = tuple(p for p in planners if (problem.set, problem.name, p, seed + k) not in done)
+        if todo:
+            tasks.append(Task(problem, seed + k, todo))
+    return tasks
+
+
+Resolve = Callable[[str], Planner]
+
+
+def _task_records(task: Task, options: Options, resolve: Resolve = get_planner) -> Iterator[Record]:
+    planners = [resolve(name) for name in task.planners]
+    yield from run_problem(task.problem, planners, dataclasses.replace(options, seed=task.seed))
+
+
+def _one_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _worker(conn, options: Options, resolve: Resolve) -> None:
+    """A worker process: tasks in, one message per record and ``None`` after each task."""
+    _one_thread()
+    while (task := conn.recv()) is not None:
+        for record in _task_records(task, options, resolve):
+            conn.send(record)
+        conn.send(None)
+
+
+def _run_processes(tasks: list[Task], options: Options, workers: int, resolve: Resolve) -> Iterator[Record]:
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    context = multiprocessing.get_context("spawn")
+
+    def start():
+        parent, child = context.Pipe()
+        process = context.Process(target=_worker, args=(child, options, resolve), daemon=True)
+        saved = os.environ.get("OMP_NUM_THREADS")
+        os.environ["OMP_NUM_THREADS"] = "1"  # read when the child imports torch
+        try:
+            process.start()
+        finally:
+            os.environ.pop("OMP_NUM_THREADS") if saved is None else os.environ.update(OMP_NUM_THREADS=saved)
+        child.close()
+        return parent, process
+
+    pending = list(reversed(tasks))
+    idle = [start() for _ in range(min(workers, len(tasks)))]
+    busy: dict = {}  # connection -> (process, task, planners already reported)
+    try:
+        while pending or busy:
+            while idle and pending:
+                conn, process = idle.pop()
+                task = pending.pop()
+                conn.send(task)
+                busy[conn] = (process, task, set())
+            wait([*busy, *(process.sentinel for process, _, _ in busy.values())])
+            for conn, (process, task, reported) in list(busy.items()):
+                finished = broken = False
+                try:
+                    while not finished and conn.poll():
+                        record = conn.recv()
+                        if record is None:
+                            finished = True
+                        else:
+                            reported.add(record.planner)
+                            yield record
+                except (EOFError, OSError, ValueError):  # the worker died mid-message
+                    broken = True
+                if finished:
+                    del busy[conn]
+                    idle.append((conn, process))
+                elif broken or not process.is_alive():
+                    process.join()
+                    for name in task.planners:
+                        if name not in reported:
+                            yield _failed(task.problem, name, task.seed,
+                                          f"error: worker died (exit code {process.exitcode})")
+                    del busy[conn]
+                    conn.close()
+                    if pending:
+                        idle.append(start())
+    finally:
+        for conn, process in idle:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for process, _, _ in busy.values():
+            process.kill()
+        for conn, process in [*idle, *((c, p) for c, (p, _, _) in busy.items())]:
+            process.join(timeout=10)
+            conn.close()
+
+
+def _ray_task(task: Task, options: Options, resolve: Resolve) -> list[Record]:
+    _one_thread()
+    return list(_task_records(task, options, resolve))
+
+
+def _run_ray(tasks: list[Task], options: Options, address: str, resolve: Resolve) -> Iterator[Record]:
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--ray-address: Ray is not installed; pip install 'gpd_viz[ray]'") from None
+    ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
+             log_to_driver=False, include_dashboard=False)
+    remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+    refs = {remote.remote(task, options, resolve): task for task in tasks}
+    while refs:
+        (ref,), _ = ray.wait(list(refs), num_returns=1)
+        task = refs.pop(ref)
+        try:
+            yield from ray.get(ref)
+        except Exception as e:  # a crashed task or a lost worker: its planners fail, the run goes on
+            yield from (_failed(task.problem, name, task.seed, f"error: worker died ({type(e).__name__})")
+                        for name in task.planners)
+
+
+def run_tasks(tasks: list[Task], options: Options, workers: int = 1, ray_address: str | None = None,
+              resolve: Resolve = get_planner) -> Iterator[Record]:
+    """The records of ``tasks``, in the order they finish.
+
+    ``workers`` > 1: that many spawned processes, one torch / OpenMP thread each, one task at
+    a time. ``ray_address`` (an address, "auto" or "local"): one Ray task per problem.
+    ``resolve`` maps a planner name to a :class:`Planner` (module level, so workers can import it).
+    """
+    if workers <= 0:
+        raise ValueError(f"--workers must be positive, got {workers}")
+    if ray_address:
+        return _run_ray(tasks, options, ray_address, resolve)
+    if workers > 1:
+        return _run_processes(tasks, options, workers, resolve)
+    return (r for task in tasks for r in _task_records(task, options, resolve))
+
+
+# ----------------------------------------------------------------------------- tables
+
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (fractions); ``z`` = 1.96 for 95%."""
+    if n <= 0 or not 0 <= successes <= n:
+        raise ValueError(f"need 0 <= successes <= n and n > 0, got {successes} of {n}")
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def success_cell(successes: int, n: int, digits: int = 1) -> tuple[str, str]:
+    """Success % and its Wilson 95% interval in %, as text; ("-", "-") when n = 0."""
+    if n == 0:
+        return "-", "-"
+    lo, hi = wilson(successes, n)
+    return f"{100 * successes / n:.{digits}f}", f"{100 * lo:.{digits}f}-{100 * hi:.{digits}f}"
+
+
+def success_by_budget(records: list[Record], budgets: np.ndarray) -> dict[str, np.ndarray]:
+    """Per planner, the share of its valid problems solved within each time budget (s): (len(budgets),)."""
+    by_planner: dict[str, list[Record]] = defaultdict(list)
+    for r in records:
+        if not r.invalid:
+            by_planner[r.planner].append(r)
+    budgets = np.asarray(budgets, dtype=float)
+    out = {}
+    for planner, rs in by_planner.items():
+        times = np.array([r.time_total_s for r in rs if r.success])
+        out[planner] = (times[:, None] <= budgets[None]).sum(0) / len(rs) if len(times) else np.zeros(len(budgets))
+    return out
+
+
 def _stat(values: list[float], q: float) -> str:
     return f"{np.percentile(values, q):.3f}" if values else "-"
 
 
-COLUMNS = ("planner", "n", "success %", "denoise med", "denoise p90", "stitch med", "stitch p90", "total med",
-           "total p90", "length med", "jerk med")
+COLUMNS = ("planner", "n", "success %", "95% CI", "denoise med", "denoise p90", "stitch med", "stitch p90",
+           "total med", "total p90", "length med", "jerk med")
 
 
 def summary_rows(records: list[Record]) -> dict[str, list[tuple[str, ...]]]:
     """Per problem set, one row per planner (in first-seen order) with the :data:`COLUMNS`.
 
     Times are over all problems the planner ran on (a failure's time counts);
-    path length and jerk over its successes. Invalid problems are left out.
+    path length and jerk over its successes. Invalid problems are left out, so a set
+    with no valid problem has no rows.
     """
     by_set: dict[str, dict[str, list[Record]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
-        if not (r.failure or "").startswith("invalid problem"):
+        if not r.invalid:
             by_set[r.set][r.planner].append(r)
     tables = {}
     for name, by_planner in by_set.items():
@@ -90,7 +299,7 @@ def summary_rows(records: list[Record]) -> dict[str, list[tuple[str, ...]]]:
         for planner, rs in by_planner.items():
             good = [r for r in rs if r.success]
             times = {k: [getattr(r, f"time_{k}_s") for r in rs] for k in ("denoise", "stitch", "total")}
-            rows.append((planner, str(len(rs)), f"{100 * len(good) / len(rs):.1f}",
+            rows.append((planner, str(len(rs)), *success_cell(len(good), len(rs)),
                          _stat(times["denoise"], 50), _stat(times["denoise"], 90),
                          _stat(times["stitch"], 50), _stat(times["stitch"], 90),
                          _stat(times["total"], 50), _stat(times["total"], 90),
@@ -100,10 +309,18 @@ def summary_rows(records: list[Record]) -> dict[str, list[tuple[str, ...]]]:
     return tables
 
 
+def _invalid_problems(records: list[Record]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = defaultdict(list)
+    for s, p in sorted({(r.set, r.problem) for r in records if r.invalid}):
+        out[s].append(p)
+    return out
+
+
 def format_tables(records: list[Record]) -> str:
-    """Markdown tables, one per problem set (times in seconds, length in rad, jerk in rad/s^3)."""
+    """Markdown tables, one per problem set (times in seconds, length in rad, jerk in rad/s^3;
+    success with its Wilson 95% interval, in %)."""
     out = []
-    invalid = sorted({(r.set, r.problem) for r in records if (r.failure or "").startswith("invalid problem")})
+    invalid = _invalid_problems(records)
     tables = summary_rows(records)
     for name in dict.fromkeys(r.set for r in records):
         out.append(f"### {name}\n")
@@ -111,9 +328,10 @@ def format_tables(records: list[Record]) -> str:
             out.append("| " + " | ".join(COLUMNS) + " |")
             out.append("|" + "---|" * len(COLUMNS))
             out.extend("| " + " | ".join(row) + " |" for row in tables[name])
-        skipped = [p for s, p in invalid if s == name]
-        if skipped:
-            out.append(f"\n{len(skipped)} invalid problem(s) left out: {', '.join(skipped)}")
+        else:
+            out.append("no valid problem: nothing to rate")
+        if invalid.get(name):
+            out.append(f"\n{len(invalid[name])} invalid problem(s) left out: {', '.join(invalid[name])}")
         out.append("")
     return "\n".join(out)
 
@@ -121,24 +339,32 @@ def format_tables(records: list[Record]) -> str:
 def paper_tables(records: list[Record]) -> str:
     """The paper's two tables from benchmark records, as markdown.
 
-    Table I: success % of each planner (rows) on each problem set (columns).
-    Table II: over all sets, median time of denoising, stitching and in total (s), and the
-    median path length (rad) and jerk (rad/s^3) of the successful paths.
+    Table I: success % of each planner (rows) on each problem set (columns), each with its
+    Wilson 95% interval in brackets. Table II: over all sets, median time of denoising,
+    stitching and in total (s), and the median path length (rad) and jerk (rad/s^3) of the
+    successful paths. A set with no valid problem is named below Table I, not rated.
     """
-    valid = [r for r in records if not (r.failure or "").startswith("invalid problem")]
-    sets = list(dict.fromkeys(r.set for r in valid))
-    planners = list(dict.fromkeys(r.planner for r in valid))
+    valid = [r for r in records if not r.invalid]
+    sets = list(dict.fromkeys(r.set for r in records))
+    planners = list(dict.fromkeys(r.planner for r in records))
     cell: dict[tuple[str, str], list[Record]] = defaultdict(list)
     for r in valid:
         cell[(r.planner, r.set)].append(r)
     count = {s: len({r.problem for r in valid if r.set == s}) for s in sets}
+
+    def rate(rs: list[Record], digits: int) -> str:
+        share, interval = success_cell(sum(r.success for r in rs), len(rs), digits)
+        return share if share == "-" else f"{share} [{interval}]"
+
     lines = ["| planner | " + " | ".join(f"{s} (n={count[s]})" for s in sets) + " | all |",
              "|---|" + "---|" * (len(sets) + 1)]
     for p in planners:
-        rs = [r for s in sets for r in cell[(p, s)]]
-        shares = [f"{100 * np.mean([r.success for r in cell[(p, s)]]):.0f}" if cell[(p, s)] else "-" for s in sets]
-        lines.append(f"| {p} | " + " | ".join(shares) +
-                     f" | {100 * np.mean([r.success for r in rs]):.1f} |")
+        lines.append(f"| {p} | " + " | ".join(rate(cell[(p, s)], 0) for s in sets) +
+                     f" | {rate([r for s in sets for r in cell[(p, s)]], 1)} |")
+    invalid = _invalid_problems(records)
+    for s in sets:
+        if count[s] == 0:
+            lines.append(f"\n{s}: no valid problem ({len(invalid[s])} invalid), not rated")
     lines += ["", "| planner | denoise med (s) | stitch med (s) | total med (s) | total p90 (s) | length med (rad) "
               "| jerk med (rad/s^3) |", "|---|---|---|---|---|---|---|"]
     for p in planners:
@@ -151,9 +377,34 @@ def paper_tables(records: list[Record]) -> str:
     return "\n".join(lines)
 
 
-def read_records(path) -> list[Record]:
-    """Records from a ``bench --json`` file."""
+def read_run(path) -> tuple[list[Record], dict | None]:
+    """Records and run options from a ``bench --json`` file (options None in files written before they were kept)."""
     import json
     from pathlib import Path
 
-    return [Record(**r) for r in json.loads(Path(path).read_text())["records"]]
+    data = json.loads(Path(path).read_text())
+    return [Record(**r) for r in data["records"]], data.get("options")
+
+
+def read_records(path) -> list[Record]:
+    """Records from a ``bench --json`` file."""
+    return read_run(path)[0]
+
+
+def write_run(path, records: list[Record], options: dict) -> None:
+    """``{"options": ..., "records": [...]}``, replacing ``path`` atomically."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"options": options, "records": [r.to_dict() for r in records]}, indent=1))
+    tmp.replace(path)
+
+
+def run_options(options: Options) -> dict:
+    """The options a resumed run must share with the records it continues (not seed, device)."""
+    return {"samples": options.samples, "scale": options.scale, "steps": options.steps, "rrt_time": options.rrt_time,
+            "stitch_time": options.stitch_time, "smooth": options.smooth,
+            "gaussian_samples": options.gaussian_samples, "gaussian_std": options.gaussian_std,
+            "checkpoints": {k: str(v) for k, v in sorted((options.checkpoints or {}).items())}}

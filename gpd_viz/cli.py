@@ -73,27 +73,31 @@ def _datagen(args: argparse.Namespace) -> int:
 
 
 def _testset(args: argparse.Namespace) -> int:
+    from .data.scenegen import FAMILIES, HARD_FAMILIES
     from .data.testset import make_test_set
+    from .ompl_planner import PLANNERS as OMPL_PLANNERS
 
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
-    from .data.scenegen import FAMILIES
-
-    unknown = [f for f in families if f not in FAMILIES]
-    if unknown or args.per_family <= 0:
-        print(f"error: unknown family {', '.join(unknown)}" if unknown else "error: --per-family must be positive",
-              file=sys.stderr)
+    unknown = [f for f in families if f not in FAMILIES + HARD_FAMILIES]
+    problem = (f"unknown family {', '.join(unknown)}; choose from {', '.join(FAMILIES + HARD_FAMILIES)}" if unknown
+               else "--per-family must be positive" if args.per_family <= 0
+               else "--time-limit must be positive" if args.time_limit <= 0
+               else f"unknown --planner {args.planner!r}; choose from {', '.join(OMPL_PLANNERS)}"
+               if args.planner not in OMPL_PLANNERS else None)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
-    solvable = make_test_set(args.out, args.per_family, families, args.time_limit, progress=not args.quiet)
-    for family, count in solvable.items():
-        print(f"{family}: {count}/{args.per_family} known solvable")
+    solvable = make_test_set(args.out, args.per_family, families, args.time_limit, progress=not args.quiet,
+                             planner=args.planner, solvable_only=args.solvable_only)
+    for family in families:
+        print(f"{family}: {solvable.get(family, 0)}/{args.per_family} known solvable")
     return 0
 
 
 def _bench(args: argparse.Namespace) -> int:
-    import json
     from pathlib import Path
 
-    from .bench import format_tables, run
+    from .bench import format_tables, make_tasks, read_run, run_options, run_tasks, write_run
     from .importers import load_problems
     from .planners import Options, get_planner, load_model
 
@@ -101,28 +105,43 @@ def _bench(args: argparse.Namespace) -> int:
         planners = [get_planner(n.strip()) for n in args.planners.split(",") if n.strip()]
         if not planners:
             raise ValueError("--planners names no planner")
-        if args.limit is not None and args.limit <= 0:
-            raise ValueError(f"--limit must be positive, got {args.limit}")
-        if args.samples <= 0:
-            raise ValueError(f"--samples must be positive, got {args.samples}")
+        for flag, value in (("--limit", args.limit), ("--samples", args.samples), ("--workers", args.workers),
+                            ("--steps", args.steps)):
+            if value is not None and value <= 0:
+                raise ValueError(f"{flag} must be positive, got {value}")
         checkpoints = {"polynomial": Path(args.checkpoint)} if args.checkpoint else {}
         if args.waypoint_checkpoint:
             checkpoints["waypoint"] = Path(args.waypoint_checkpoint)
         options = Options(samples=args.samples, seed=args.seed, rrt_time=args.rrt_time, device=args.device,
-                          checkpoints=checkpoints)
+                          checkpoints=checkpoints, steps=args.steps)
         for space in dict.fromkeys(p.space for p in planners if p.space):
-            load_model(space, options)  # a missing or wrong checkpoint stops the run before it starts
+            model = load_model(space, options)  # a missing or wrong checkpoint stops the run before it starts
+            if args.steps is not None and args.steps > len(model.schedule.betas):
+                raise ValueError(f"--steps {args.steps}: more than the {space} model's "
+                                 f"{len(model.schedule.betas)} diffusion steps")
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out = Path(args.json) if args.json else None
+    records, settings = [], run_options(options)
     if out is not None:
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
+            if out.exists():  # resume: keep its records, run only what they lack
+                records, previous = read_run(out)
+                if previous is not None and previous != settings:
+                    changed = ", ".join(f"{k}: {previous.get(k)} there, {v} here" for k, v in settings.items()
+                                        if previous.get(k) != v)
+                    print(f"error: {out}: written with other options ({changed}); use another --json",
+                          file=sys.stderr)
+                    return 2
             out.with_suffix(".tmp").write_text("")
             out.with_suffix(".tmp").unlink()
         except OSError as e:
             print(f"error: {out}: cannot write ({e.strerror or e})", file=sys.stderr)
+            return 2
+        except (ValueError, KeyError, TypeError) as e:
+            print(f"error: {out}: not a bench --json file ({e}); use another --json", file=sys.stderr)
             return 2
     errors: list = []
     problems = []
@@ -137,22 +156,31 @@ def _bench(args: argparse.Namespace) -> int:
     if not problems:
         print("error: no problems to run", file=sys.stderr)
         return 2
+    names = [p.name for p in planners]
+    tasks = make_tasks(problems, names, args.seed, (r.key for r in records))
 
     from tqdm import tqdm
 
-    records = []
-    bar = tqdm(total=len(problems) * len(planners), desc="bench", unit="plan", disable=args.quiet or None,
-               file=sys.stderr)
-    for record in run(problems, planners, options):
-        records.append(record)
-        bar.update()
-        bar.set_postfix_str(f"{record.set}/{record.problem} {record.planner}")
-        if out is not None and record.planner == planners[-1].name:
-            # after every problem, so an interrupted run keeps what it finished
-            tmp = out.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"records": [r.to_dict() for r in records]}, indent=1))
-            tmp.replace(out)
-    bar.close()
+    total = len(problems) * len(planners)
+    todo = sum(len(t.planners) for t in tasks)
+    bar = tqdm(total=total, initial=total - todo, desc="bench", unit="plan", disable=args.quiet or None,
+               file=sys.stderr, dynamic_ncols=True)
+    failures = 0
+    try:
+        for record in run_tasks(tasks, options, args.workers, args.ray_address):
+            records.append(record)
+            failures += not record.success
+            bar.update()
+            bar.set_postfix_str(f"{record.set}/{record.problem} {record.planner}, {failures} failed")
+            if out is not None:  # after every record, so an interrupted run keeps what it finished
+                write_run(out, records, settings)
+    except ValueError as e:  # e.g. --ray-address without Ray
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    finally:
+        bar.close()
+    if todo < total:
+        print(f"{out}: {total - todo} of {total} plans were there already; ran {todo}", file=sys.stderr)
     print(format_tables(records))
     return 0
 
@@ -187,11 +215,21 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(run=_datagen)
 
-    test = commands.add_parser("testset", help="write held-out test problems as scene files, per family")
+    test = commands.add_parser(
+        "testset", help="write held-out test problems as scene files, per family (resumable)",
+        description="Held-out problems as scene files, out/<family>/<family>_NNNN.json, each with meta.solvable "
+                    "and meta.solvable_by (planner and time). Files already there are kept, so re-running the same "
+                    "command resumes. Hard sets: --families tabletop_hard,cubby_hard,merged_cubby_hard,dresser_hard "
+                    "--time-limit 30 --solvable-only.")
     test.add_argument("--out", default="scenes/heldout")
     test.add_argument("--per-family", type=int, default=100)
-    test.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser")
-    test.add_argument("--time-limit", type=float, default=5.0, help="RRT-Connect seconds for the solvable flag")
+    test.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser",
+                      help="plain: tabletop, cubby, merged_cubby, dresser; hard: the same with _hard")
+    test.add_argument("--time-limit", type=float, default=5.0, help="planner seconds for the solvable flag")
+    test.add_argument("--planner", default="rrt-connect", help="OMPL planner for the solvable flag: rrt-connect, "
+                      "bit-star, rrt-star")
+    test.add_argument("--solvable-only", action="store_true",
+                      help="keep only problems proven solvable (an unproven one is replaced by the next seed)")
     test.add_argument("-q", "--quiet", action="store_true")
     test.set_defaults(run=_testset)
 
@@ -211,7 +249,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--checkpoint", default=None, help="polynomial checkpoint (default: the shipped one)")
     bench.add_argument("--waypoint-checkpoint", default=None, help="waypoint checkpoint (default: the shipped one)")
     bench.add_argument("--device", default="cpu")
-    bench.add_argument("--json", default=None, metavar="OUT", help='write {"records": [...]} here')
+    bench.add_argument("--steps", type=int, default=None,
+                       help="diffusion steps, the model's schedule respaced (default: the model's T)")
+    bench.add_argument("--json", default=None, metavar="OUT",
+                       help='write {"options": ..., "records": [...]} here after every plan; if OUT exists, '
+                            "the run resumes: (problem, planner, seed) already recorded are skipped")
+    bench.add_argument("--workers", type=int, default=1, help="local processes, one thread each, one problem per task")
+    bench.add_argument("--ray-address", default=None,
+                       help="run on a Ray cluster: an address, 'auto', or 'local' for a local one (pip install "
+                            "'gpd_viz[ray]')")
     bench.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     bench.set_defaults(run=_bench)
 

@@ -142,7 +142,7 @@ def test_summary_counts_success_and_times():
         return Record(planner, "s", f"p{t}", ok, t, 0.0, t, 1.0 if ok else None, 5.0 if ok else None,
                       None if ok else "x")
     rows = summary_rows([rec("a", True, 1.0), rec("a", False, 3.0), rec("a", True, 2.0), rec("b", True, 4.0)])["s"]
-    assert rows[0][:4] == ("a", "3", "66.7", "2.000") and rows[0][-1] == "5"
+    assert rows[0][:5] == ("a", "3", "66.7", "20.8-93.9", "2.000") and rows[0][-1] == "5"
     assert rows[1][:3] == ("b", "1", "100.0")
 
 
@@ -183,5 +183,6 @@ def test_paper_tables_from_records(tmp_path):
     from gpd_viz.bench import paper_tables, read_records
     text = paper_tables(read_records(path))
     assert "| planner | a (n=2) | b (n=1) | all |" in text
-    assert "| gpd | 50 | 100 | 66.7 |" in text and "| rrt | 100 | - | 100.0 |" in text
+    assert "| gpd | 50 [9-91] | 100 [21-100] | 66.7 [20.8-93.9] |" in text
+    assert "| rrt | 100 [21-100] | - | 100.0 [20.7-100.0] |" in text
     assert "| gpd | 0.500 | 0.100 | 0.700 | 0.700 | 2.000 | 9 |" in text

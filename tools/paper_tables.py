@@ -1,5 +1,8 @@
 """The paper's Table I (success per problem set) and Table II (time, length, jerk) from bench records.
 
+Every success rate comes with its Wilson 95% interval, ``rate [low-high]`` in %; a set with no
+valid problem is named below Table I instead of rated.
+
     python -m gpd_viz bench --problems scenes/heldout ../shared/benchmarks/motionbenchmaker \
         --planners pd,gpd,gpd-7g,gpds,pds,gs,waypoint,rrt-connect --limit 10 --json bench.json
     python tools/paper_tables.py bench.json [more.json ...]

@@ -6,6 +6,12 @@ pointing into the work); :func:`make_problem` turns targets into a start and a
 goal with collision-free IK, or uses "neutral" configurations near the ready pose,
 so that problems mix task-to-task, neutral-to-task and task-to-neutral motions.
 Sizes and placement ranges follow the MπNets data pipeline (Fishman et al. 2022).
+
+The ``*_hard`` families are the same scenes made tighter (narrower, deeper cubby
+cells; deeper dressers with drawers pulled out less; more and taller objects on
+the table), and their problems are always task-to-task between two different
+regions (cubby cells, open drawers, table halves). Their random draws are the
+same calls as the plain families', so the plain families are unchanged.
 """
 
 from __future__ import annotations
@@ -21,12 +27,14 @@ from ..robot import READY, Robot
 from ..scene import Box, Cylinder, JointGoal, Obstacle, RobotSetup, Scene
 
 FAMILIES = ("tabletop", "cubby", "merged_cubby", "dresser")
+HARD_FAMILIES = ("tabletop_hard", "cubby_hard", "merged_cubby_hard", "dresser_hard")
 
 
 @dataclass(frozen=True)
 class Target:
     position: np.ndarray  # (3,) hand position
     rotation: np.ndarray  # (3, 3) hand orientation, columns = hand axes in the world
+    region: int = 0  # the cubby cell, open drawer or table half it lies in
 
 
 def _rz(yaw: float) -> np.ndarray:
@@ -52,8 +60,9 @@ def _down(yaw: float) -> np.ndarray:
 # ----------------------------------------------------------------------------- families
 
 
-def tabletop(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
-    """A table in front of the robot, optionally a side table (L shape), 3-14 objects on top."""
+def tabletop(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle], list[Target]]:
+    """A table in front of the robot, optionally a side table (L shape), 3-14 objects on top
+    (``hard``: 15-25 objects up to 0.45 m tall, packed closer)."""
     height = 0.0 if rng.random() < 0.35 else rng.uniform(0.0, 0.4)
     thickness = 0.02
     depth, width = rng.uniform(0.7, 1.0), rng.uniform(1.2, 1.8)
@@ -69,22 +78,23 @@ def tabletop(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
         obstacles.append(_box(f"table{k}", ((x0 + x1) / 2, (y0 + y1) / 2, height - thickness / 2),
                               (x1 - x0, y1 - y0, thickness)))
     footprints: list[tuple[float, float, float]] = []  # x, y, radius of each object on the table
-    for k in range(rng.integers(3, 15)):
+    spacing, tallest = (0.12, 0.45) if hard else (0.18, 0.35)
+    for k in range(rng.integers(*((15, 26) if hard else (3, 15)))):
         for _ in range(50):  # rejection sampling for free, reachable spots
             x0, x1, y0, y1 = surfaces[rng.integers(len(surfaces))]
             x, y = rng.uniform(x0 + 0.05, x1 - 0.05), rng.uniform(y0 + 0.05, y1 - 0.05)
             reach = np.hypot(x, y)
-            if 0.3 < reach < 0.85 and all(np.hypot(x - fx, y - fy) > fr + 0.18 for fx, fy, fr in footprints):
+            if 0.3 < reach < 0.85 and all(np.hypot(x - fx, y - fy) > fr + spacing for fx, fy, fr in footprints):
                 break
         else:
             continue
         if rng.random() < 0.3:
-            radius, h = rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.35)
+            radius, h = rng.uniform(0.05, 0.15), rng.uniform(0.05, tallest)
             obstacles.append(Cylinder(f"object{k}", (float(x), float(y), float(height + h / 2)),
                                       (0.0, 0.0, 0.0, 1.0), float(radius), float(h)))
             footprints.append((x, y, radius))
         else:
-            sx, sy, sz = rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.35)
+            sx, sy, sz = rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.15), rng.uniform(0.05, tallest)
             obstacles.append(_box(f"object{k}", (x, y, height + sz / 2), (sx, sy, sz), rng.uniform(-np.pi, np.pi)))
             footprints.append((x, y, np.hypot(sx, sy) / 2))
     targets = []
@@ -95,18 +105,25 @@ def tabletop(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
             continue
         # the hand frame sits 0.105 m behind the fingertips (panda_grasptarget)
         z = height + rng.uniform(0.01, 0.12) + 0.105
-        targets.append(Target(np.array([x, y, z]), _down(rng.uniform(-np.pi, np.pi))))
+        targets.append(Target(np.array([x, y, z]), _down(rng.uniform(-np.pi, np.pi)), int(y > 0)))
     return obstacles, targets
 
 
-def cubby(rng: np.random.Generator, merged: bool = False) -> tuple[list[Obstacle], list[Target]]:
-    """A 2x2 cubby in front of the robot (or 2x1 when ``merged``: no vertical divider)."""
-    left, right = 0.7 + rng.uniform(-0.1, 0.1), -0.7 + rng.uniform(-0.1, 0.1)
-    bottom, top = 0.2 + rng.uniform(-0.1, 0.1), 0.7 + rng.uniform(-0.1, 0.1)
-    shelf = 0.45 + rng.uniform(-0.1, 0.1)
-    shelf = float(np.clip(shelf, bottom + 0.15, top - 0.15))
-    front, depth = 0.55 + rng.uniform(-0.1, 0.1), 0.35 + rng.uniform(-0.2, 0.2)
+def cubby(rng: np.random.Generator, merged: bool = False, hard: bool = False) -> tuple[list[Obstacle], list[Target]]:
+    """A 2x2 cubby in front of the robot (or 2x1 when ``merged``: no vertical divider).
+
+    ``hard``: 0.8 m instead of 1.4 m wide, cells 0.2-0.25 m tall, 0.3-0.7 m deep, targets deeper inside.
+    """
+    half, low, high, mid = (0.4, 0.25, 0.7, 0.475) if hard else (0.7, 0.2, 0.7, 0.45)
+    left, right = half + rng.uniform(-0.1, 0.1), -half + rng.uniform(-0.1, 0.1)
+    bottom, top = low + rng.uniform(-0.1, 0.1), high + rng.uniform(-0.1, 0.1)
+    if hard:  # the cells' height stays 0.2-0.25 m
+        top = bottom + 0.45 + abs(top - high) / 2
+    shelf = mid + rng.uniform(-0.1, 0.1)
+    shelf = float(np.clip(shelf, bottom + 0.2, top - 0.2) if hard else np.clip(shelf, bottom + 0.15, top - 0.15))
+    front, depth = 0.55 + rng.uniform(-0.1, 0.1), (0.5 if hard else 0.35) + rng.uniform(-0.2, 0.2)
     depth = max(depth, 0.2)
+    x_range = (front + 0.3 * depth, front + 0.7 * depth) if hard else (front - 0.05, front + depth * 0.5)
     t = 0.02 + rng.uniform(-0.01, 0.01)
     yaw = np.deg2rad(rng.uniform(-10.0, 10.0))
     back = front + depth
@@ -128,16 +145,17 @@ def cubby(rng: np.random.Generator, merged: bool = False) -> tuple[list[Obstacle
     targets = []
     forward = rot @ np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # Ry(90 deg): hand z -> cubby +x
     for _ in range(40):
-        (y0, y1), (z0, z1) = cells_y[rng.integers(len(cells_y))], cells_z[rng.integers(2)]
+        cy_k, cz_k = rng.integers(len(cells_y)), rng.integers(2)
+        (y0, y1), (z0, z1) = cells_y[cy_k], cells_z[cz_k]
         if z1 - z0 < 0.12:
             continue
-        x = rng.uniform(front - 0.05, front + depth * 0.5)
+        x = rng.uniform(*x_range)
         y = rng.uniform(y0 + 0.08, y1 - 0.08)
         z = rng.uniform(z0 + 0.06, z1 - 0.06)
         roll = rng.choice([0.0, np.pi / 2])
         c, s = np.cos(roll), np.sin(roll)
         hand = forward @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        targets.append(Target(rot @ np.array([x, y, z]) - 0.105 * hand[:, 2], hand))
+        targets.append(Target(rot @ np.array([x, y, z]) - 0.105 * hand[:, 2], hand, int(2 * cz_k + cy_k)))
     return obstacles, targets
 
 
@@ -153,9 +171,13 @@ def _split(rng: np.random.Generator, y0: float, y1: float, z0: float, z1: float,
     return _split(rng, y0, y1, z0, m, minimum) + _split(rng, y0, y1, m, z1, minimum)
 
 
-def dresser(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
-    """A dresser facing the robot, drawers by recursive splits, one or two drawers open."""
-    width, depth, height = 1.0 + rng.uniform(-0.2, 0.2), 0.3 + rng.uniform(-0.1, 0.1), 0.7 + rng.uniform(-0.15, 0.15)
+def dresser(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle], list[Target]]:
+    """A dresser facing the robot, drawers by recursive splits, one or two drawers open.
+
+    ``hard``: 0.35-0.55 m deep, always two drawers open, each pulled out 30-60 % of its depth.
+    """
+    width, depth = 1.0 + rng.uniform(-0.2, 0.2), (0.45 if hard else 0.3) + rng.uniform(-0.1, 0.1)
+    height = 0.7 + rng.uniform(-0.15, 0.15)
     distance = 0.65 + rng.uniform(-0.1, 0.1)
     yaw = rng.uniform(-np.pi / 3, np.pi / 3)  # direction of the dresser from the robot
     t = 0.02
@@ -165,7 +187,7 @@ def dresser(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
              ("right", (depth / 2, -width / 2 + t / 2, height / 2), (depth, t, height)),
              ("back", (depth - t / 2, 0.0, height / 2), (t, width, height))]
     cells = _split(rng, -width / 2 + t, width / 2 - t, 0.0, height - t, 0.3)
-    open_cells = set(rng.choice(len(cells), size=min(len(cells), rng.integers(1, 3)), replace=False).tolist())
+    open_cells = set(rng.choice(len(cells), size=min(len(cells), rng.integers(2 if hard else 1, 3)), replace=False).tolist())
     drawers_open = []
     for k, (y0, y1, z0, z1) in enumerate(cells):
         gap = 0.005
@@ -173,7 +195,7 @@ def dresser(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
         if k not in open_cells:
             parts.append((f"drawer{k}", (depth / 2, cy, cz), (depth - t, w, h)))
             continue
-        out = rng.uniform(0.5, 0.95) * (depth - t)  # how far the drawer is pulled out
+        out = rng.uniform(*((0.3, 0.6) if hard else (0.5, 0.95))) * (depth - t)  # how far the drawer is pulled out
         x0, d = -out, depth - t  # drawer box spans x in [x0, x0 + d]
         wall, wall_h = 0.015, min(h, 0.15)  # a pulled-out drawer is a shallow open box
         wz = z0 + gap + wall_h / 2
@@ -196,22 +218,25 @@ def dresser(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
     obstacles = [_box(name, to_world(c), s, yaw) for name, c, s in parts]
     targets = []
     for _ in range(40):
-        x0, x1, y0, y1, z_floor = drawers_open[rng.integers(len(drawers_open))]
+        region = rng.integers(len(drawers_open))
+        x0, x1, y0, y1, z_floor = drawers_open[region]
         if x1 - x0 < 0.06 or y1 - y0 < 0.1:
             continue
         p = (rng.uniform(x0 + 0.03, x1 - 0.03), rng.uniform(y0 + 0.04, y1 - 0.04), z_floor + rng.uniform(0.01, 0.1))
-        targets.append(Target(to_world(p) + np.array([0.0, 0.0, 0.105]), _down(rng.uniform(-np.pi, np.pi))))
+        targets.append(Target(to_world(p) + np.array([0.0, 0.0, 0.105]), _down(rng.uniform(-np.pi, np.pi)),
+                              int(region)))
     return obstacles, targets
 
 
 def family_scene(family: str, rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
-    if family == "tabletop":
-        return tabletop(rng)
-    if family in ("cubby", "merged_cubby"):
-        return cubby(rng, merged=family == "merged_cubby")
-    if family == "dresser":
-        return dresser(rng)
-    raise ValueError(f"unknown scene family {family!r}; expected one of {', '.join(FAMILIES)}")
+    base, hard = family.removesuffix("_hard"), family.endswith("_hard")
+    if family not in FAMILIES + HARD_FAMILIES:
+        raise ValueError(f"unknown scene family {family!r}; expected one of {', '.join(FAMILIES + HARD_FAMILIES)}")
+    if base == "tabletop":
+        return tabletop(rng, hard)
+    if base in ("cubby", "merged_cubby"):
+        return cubby(rng, merged=base == "merged_cubby", hard=hard)
+    return dresser(rng, hard)
 
 
 # ----------------------------------------------------------------------------- problems
@@ -258,9 +283,24 @@ def endpoints(kind: str, task_a, task_b, home) -> tuple:
     return {"task_task": (task_a, task_b), "neutral_task": (home, task_a), "task_neutral": (task_a, home)}[kind]
 
 
+def tasks_in_two_regions(targets: list[Target], checker: ExactChecker,
+                         rng: np.random.Generator) -> list[tuple[float, ...]]:
+    """Two task configurations from two different regions (in random order of region pairs), or []."""
+    regions = rng.permutation(sorted({t.region for t in targets}))
+    for i, a in enumerate(regions):
+        for b in regions[i + 1:]:
+            pair = [task_configs([t for t in targets if t.region == r], checker, rng, 1) for r in (a, b)]
+            if all(pair):
+                return [pair[0][0], pair[1][0]]
+    return []
+
+
 def make_problem(family: str, seed: int, name: str | None = None,
                  finger_opening: float = 0.04, max_tries: int = 20) -> Scene:
-    """One scene of ``family`` with a valid start and goal, deterministic in ``seed``."""
+    """One scene of ``family`` with a valid start and goal, deterministic in ``seed``.
+
+    Hard families' problems are task-to-task between two regions (:func:`tasks_in_two_regions`).
+    """
     rng = np.random.default_rng(seed)
     robot = Robot(finger_opening=finger_opening)
     for _ in range(max_tries):
@@ -268,8 +308,11 @@ def make_problem(family: str, seed: int, name: str | None = None,
         scene = Scene(name or f"{family}_{seed}", tuple(obstacles), READY, JointGoal(READY),
                       RobotSetup(None, finger_opening))
         with ExactChecker(scene, robot) as checker:
-            kind = rng.choice(KINDS)
-            tasks = task_configs(targets, checker, rng, 2 if kind == "task_task" else 1)
+            if family in HARD_FAMILIES:
+                kind, tasks = "task_task", tasks_in_two_regions(targets, checker, rng)
+            else:
+                kind = rng.choice(KINDS)
+                tasks = task_configs(targets, checker, rng, 2 if kind == "task_task" else 1)
             if len(tasks) < (2 if kind == "task_task" else 1):
                 continue
             home = next((q for q in (neutral(rng) for _ in range(10)) if checker.config_problem(q) is None), None)

@@ -1,0 +1,259 @@
+"""The benchmark at scale: workers, resuming, crashes recorded, Wilson intervals, empty sets, hard sets."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, SCENES
+from gpd_viz import cli
+from gpd_viz.bench import (Record, format_tables, make_tasks, paper_tables, run_tasks, success_by_budget,
+                           success_cell, wilson)
+from gpd_viz.importers import load_problems
+from gpd_viz.planners import Options, Planner, get_planner
+
+CUBBY = SCENES / "heldout" / "cubby"
+HARD = SCENES / "hard"
+
+
+# ----------------------------------------------------------------------------- intervals and tables
+
+
+@pytest.mark.parametrize("k, n, lo, hi", [
+    (5, 10, 0.236593, 0.763407),  # the textbook example
+    (0, 10, 0.0, 0.277533),
+    (10, 10, 0.722467, 1.0),
+    (41, 42, 0.876788, 0.995785),  # 97.6 % on 42 problems: +-6 points is not +-1
+    (81, 263, 0.255289, 0.366210),
+])
+def test_wilson_interval_known_values(k, n, lo, hi):
+    assert wilson(k, n) == pytest.approx((lo, hi), abs=1e-6)
+
+
+def test_wilson_bad_input():
+    for k, n in ((0, 0), (3, 2), (-1, 4)):
+        with pytest.raises(ValueError, match="successes <= n"):
+            wilson(k, n)
+    assert success_cell(0, 0) == ("-", "-") and success_cell(2, 3) == ("66.7", "20.8-93.9")
+
+
+def rec(planner, s, problem, ok, t=1.0, failure=None):
+    return Record(planner, s, problem, ok, 0.0, 0.0, t, 1.0 if ok else None, 5.0 if ok else None,
+                  None if ok else failure or "collides", 0)
+
+
+def test_set_without_valid_problem_is_reported():
+    records = [rec("pd", "a", "1", True), rec("pd", "a", "2", False),
+               rec("pd", "b", "1", False, failure="invalid problem: start collides"),
+               rec("pd", "b", "2", False, failure="invalid problem: goal beyond limits")]
+    text = format_tables(records)
+    assert "### b\n\nno valid problem: nothing to rate" in text and "2 invalid problem(s) left out: 1, 2" in text
+    paper = paper_tables(records)
+    assert "| planner | a (n=2) | b (n=0) | all |" in paper and "| pd | 50 [9-91] | - | 50.0 [9.5-90.5] |" in paper
+    assert "b: no valid problem (2 invalid), not rated" in paper
+    only_invalid = paper_tables(records[2:])  # no valid problem anywhere: reported, nothing divided by zero
+    assert "| pd | - | - |" in only_invalid and "b: no valid problem" in only_invalid
+
+
+def test_success_by_budget_is_an_anytime_curve():
+    records = [rec("a", "s", "1", True, 0.5), rec("a", "s", "2", True, 2.0), rec("a", "s", "3", False, 9.0),
+               rec("a", "s", "4", False, failure="invalid problem: x")]
+    curve = success_by_budget(records, np.array([0.1, 0.5, 1.0, 2.0, 100.0]))["a"]
+    assert curve.tolist() == pytest.approx([0, 1 / 3, 1 / 3, 2 / 3, 2 / 3])
+
+
+# ----------------------------------------------------------------------------- workers and crashes
+
+
+def _die(context, options):
+    os._exit(3)  # the worker process dies without a word
+
+
+def _boom(context, options):
+    raise RuntimeError("boom")
+
+
+def resolve(name: str) -> Planner:
+    """Real planners plus two that crash; module level so that spawned workers import it."""
+    if name == "die":
+        return Planner("die", "kills its process", _die)
+    if name == "boom":
+        return Planner("boom", "raises", _boom)
+    return get_planner(name)
+
+
+def key(r: dict | Record) -> tuple:
+    r = r if isinstance(r, dict) else r.to_dict()
+    return (r["set"], r["problem"], r["planner"], r["seed"])
+
+
+def test_crashing_planner_and_dying_worker_are_recorded_and_the_run_goes_on():
+    problems = load_problems(CUBBY)[:2]
+    tasks = make_tasks(problems, ["boom", "die", "rrt-connect"], seed=0)
+    records = list(run_tasks(tasks, Options(rrt_time=10.0), workers=2, resolve=resolve))
+    by = {(r.problem, r.planner): r for r in records}
+    assert len(records) == 6 and len(by) == 6
+    for p in problems:
+        assert by[(p.name, "boom")].failure == "error: RuntimeError: boom"
+        assert by[(p.name, "die")].failure == "error: worker died (exit code 3)"
+        # the planner after the dead one was never run on that problem: recorded as failed too
+        assert by[(p.name, "rrt-connect")].failure == "error: worker died (exit code 3)"
+    tasks = make_tasks(problems, ["rrt-connect", "die"], seed=0)
+    records = list(run_tasks(tasks, Options(rrt_time=10.0), workers=2, resolve=resolve))
+    assert sorted((r.problem, r.planner, r.success) for r in records) == sorted(
+        [(p.name, "rrt-connect", True) for p in problems] + [(p.name, "die", False) for p in problems])
+
+
+def bench(tmp_path, *args, name="run.json"):
+    out = tmp_path / name
+    code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "pd,rrt-connect", "--samples", "4",
+                     "--rrt-time", "10", "--json", str(out), "-q", *args])
+    assert code == 0
+    return json.loads(out.read_text())["records"]
+
+
+def test_two_workers_give_the_records_of_one(tmp_path):
+    one = bench(tmp_path, "--limit", "2", name="one.json")
+    two = bench(tmp_path, "--limit", "2", "--workers", "2", name="two.json")
+    assert sorted(map(key, one)) == sorted(map(key, two)) and len(one) == 4
+    by = {key(r): r for r in two}
+    for r in one:
+        other = by[key(r)]
+        assert (r["success"], r["failure"]) == (other["success"], other["failure"])
+        if r["planner"] == "pd":  # same seed, one thread each: the same sample
+            assert r["path_length"] == pytest.approx(other["path_length"], rel=1e-9)
+
+
+def test_resumed_run_skips_what_it_has(tmp_path, capsys):
+    first = bench(tmp_path, "--limit", "1")
+    assert len(first) == 2 and {r["seed"] for r in first} == {0}
+    capsys.readouterr()
+    second = bench(tmp_path, "--limit", "2")
+    assert "2 of 4 plans were there already; ran 2" in capsys.readouterr().err
+    assert len(second) == 4 and second[:2] == first  # kept as they were, not run again
+    assert sorted(map(key, second)) == sorted({key(r) for r in second})
+
+
+def test_other_options_do_not_resume(tmp_path, capsys):
+    bench(tmp_path, "--limit", "1")
+    code = cli.main(["bench", "--problems", str(CUBBY), "--limit", "1", "--planners", "pd", "--samples", "8",
+                     "--rrt-time", "10", "--json", str(tmp_path / "run.json"), "-q"])
+    assert code == 2 and "written with other options (samples: 4 there, 8 here)" in capsys.readouterr().err
+
+
+def test_killed_run_loses_nothing_it_finished(tmp_path):
+    out = tmp_path / "run.json"
+    command = [sys.executable, "-m", "gpd_viz", "bench", "--problems", str(CUBBY), "--limit", "4", "--planners",
+               "rrt-connect", "--rrt-time", "10", "--json", str(out), "-q"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and process.poll() is None:
+        if out.exists() and len(json.loads(out.read_text())["records"]) >= 1:
+            break
+        time.sleep(0.05)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    kept = json.loads(out.read_text())["records"]
+    assert 1 <= len(kept) <= 4
+    result = subprocess.run([*command, "--workers", "2"], cwd=ROOT, env=env, capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr
+    if len(kept) < 4:
+        assert f"{len(kept)} of 4 plans were there already; ran {4 - len(kept)}" in result.stderr
+    final = json.loads(out.read_text())["records"]
+    assert final[:len(kept)] == kept and sorted(map(key, final)) == sorted({key(r) for r in final})
+    assert len(final) == 4
+
+
+def test_ray_address_without_ray_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if it were not installed
+    code = cli.main(["bench", "--problems", str(CUBBY), "--limit", "1", "--planners", "rrt-connect",
+                     "--ray-address", "local", "-q"])
+    assert code == 2 and "Ray is not installed; pip install 'gpd_viz[ray]'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ray_local_cluster_runs_the_tasks(tmp_path):
+    pytest.importorskip("ray")
+    records = bench(tmp_path, "--limit", "1", "--ray-address", "local")
+    assert sorted(r["planner"] for r in records) == ["pd", "rrt-connect"]
+    assert all(r["failure"] is None or not r["failure"].startswith("error") for r in records)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--workers", "0"], "--workers must be positive"),
+    (["--steps", "0"], "--steps must be positive"),
+    (["--steps", "1000"], "more than the polynomial model's"),
+])
+def test_bench_bad_scale_options(capsys, args, message):
+    code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "gpd", "-q", *args])
+    assert code == 2 and message in capsys.readouterr().err
+
+
+def test_resume_from_a_file_that_is_not_bench_records(tmp_path, capsys):
+    bad = tmp_path / "x.json"
+    bad.write_text(json.dumps({"something": 1}))
+    code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "rrt-connect", "--json", str(bad), "-q"])
+    assert code == 2 and "not a bench --json file" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- hard test sets
+
+
+def test_plain_families_are_unchanged_by_the_hard_variants():
+    from gpd_viz.data.scenegen import make_problem
+    from gpd_viz.scene import load_scene
+
+    for family in ("tabletop", "cubby", "merged_cubby", "dresser"):
+        ref = load_scene(SCENES / "heldout" / family / f"{family}_0000.json")
+        new = make_problem(family, ref.meta["seed"], name=ref.name)
+        assert (new.obstacles, tuple(new.start), new.goal) == (ref.obstacles, tuple(ref.start), ref.goal)
+
+
+@pytest.mark.parametrize("family", ["tabletop_hard", "cubby_hard", "merged_cubby_hard", "dresser_hard"])
+def test_hard_sample_is_proven_solvable_and_remade_from_its_seed(family):
+    from gpd_viz.data.scenegen import make_problem
+    from gpd_viz.data.testset import problem_seed
+    from gpd_viz.scene import load_scene
+
+    paths = sorted((HARD / family).glob("*.json"))
+    assert paths, f"no committed sample of {family}"
+    for path in paths:
+        scene = load_scene(path)
+        meta = scene.meta
+        assert meta["family"] == family and meta["solvable"] is True and meta["solvable_by"] == "rrt-connect 30 s"
+        k = int(path.stem.rsplit("_", 1)[1])
+        assert meta["seed"] == problem_seed(family, k, meta.get("attempt", 0))
+        new = make_problem(family, meta["seed"], name=scene.name)
+        assert (new.obstacles, tuple(new.start), new.goal) == (scene.obstacles, tuple(scene.start), scene.goal)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--families", "cubby,attic"], "unknown family attic"),
+    (["--planner", "prm"], "unknown --planner 'prm'"),
+    (["--time-limit", "0"], "--time-limit must be positive"),
+])
+def test_testset_bad_options(tmp_path, capsys, args, message):
+    code = cli.main(["testset", "--out", str(tmp_path), "--per-family", "1", "-q", *args])
+    assert code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_hard_testset_command_proves_and_resumes(tmp_path):
+    command = [sys.executable, "-m", "gpd_viz", "testset", "--out", str(tmp_path), "--per-family", "1",
+               "--families", "dresser_hard", "--time-limit", "30", "--solvable-only", "-q"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    result = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0 and "dresser_hard: 1/1 known solvable" in result.stdout, result.stderr
+    path = tmp_path / "dresser_hard" / "dresser_hard_0000.json"
+    meta = json.loads(path.read_text())["meta"]
+    assert meta["solvable"] is True and meta["solvable_by"] == "rrt-connect 30 s" and meta["proof_time_s"] <= 30
+    before = path.stat().st_mtime_ns
+    again = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and path.stat().st_mtime_ns == before  # kept, not made again
