@@ -98,10 +98,15 @@ class Task:
 
 
 def make_tasks(problems: list[Problem], planners: list[str], seed: int, done: Iterable[tuple] = ()) -> list[Task]:
-    """Problem k with seed ``seed + k`` and the planners without a record in ``done`` (:attr:`Record.key`)."""
+    """The k-th problem of each set with seed ``seed + k``, and the planners without a record in ``done``
+    (:attr:`Record.key`). Seeds count within a set, so a set that grows or a set added to the run leaves
+    the other problems' seeds, and so their records, as they were."""
     done = set(done)
     tasks = []
-    for k, problem in enumerate(problems):
+    index: dict[str, int] = defaultdict(int)
+    for problem in problems:
+        k = index[problem.set]
+        index[problem.set] += 1
         todo = tuple(p for p in planners if (problem.set, problem.name, p, seed + k) not in done)
         if todo:
             tasks.append(Task(problem, seed + k, todo))

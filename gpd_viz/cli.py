@@ -243,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--planners", default="gpd,gpds,rrt-connect",
                        help="comma-separated: pd, gpd, gpd-7g, gpds, pds, gs, waypoint, rrt-connect")
     bench.add_argument("--limit", type=int, default=None, help="at most N problems per problem set")
-    bench.add_argument("--seed", type=int, default=0, help="problem k is planned with seed S + k")
+    bench.add_argument("--seed", type=int, default=0, help="problem k of each set is planned with seed S + k")
     bench.add_argument("--samples", type=int, default=32, help="samples per guide")
     bench.add_argument("--rrt-time", type=float, default=2.0, help="time limit of rrt-connect, s")
     bench.add_argument("--checkpoint", default=None, help="polynomial checkpoint (default: the shipped one)")

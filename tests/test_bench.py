@@ -67,6 +67,18 @@ def test_success_by_budget_is_an_anytime_curve():
     assert curve.tolist() == pytest.approx([0, 1 / 3, 1 / 3, 2 / 3, 2 / 3])
 
 
+def test_seeds_count_within_a_set_so_growing_one_keeps_the_others():
+    cubby, dresser = load_problems(CUBBY)[:3], load_problems(SCENES / "heldout" / "dresser")[:2]
+    small = make_tasks(cubby[:2] + dresser, ["pd"], seed=10)
+    grown = make_tasks(cubby + dresser, ["pd"], seed=10)
+    seeds = {(t.problem.set, t.problem.name): t.seed for t in grown}
+    assert all(seeds[(t.problem.set, t.problem.name)] == t.seed for t in small)
+    assert [t.seed for t in grown] == [10, 11, 12, 10, 11]
+    done = [("cubby", cubby[0].name, "pd", 10), ("dresser", dresser[1].name, "pd", 11)]
+    assert [(t.problem.name, t.planners) for t in make_tasks(cubby + dresser, ["pd"], 10, done)] == [
+        (cubby[1].name, ("pd",)), (cubby[2].name, ("pd",)), (dresser[0].name, ("pd",))]
+
+
 # ----------------------------------------------------------------------------- workers and crashes
 
 

@@ -154,7 +154,7 @@ def test_bench_command_writes_records(tmp_path, capsys):
     records = json.loads(out.read_text())["records"]
     assert len(records) == 4 and {r["planner"] for r in records} == {"pd", "rrt-connect"}
     keys = {"planner", "set", "problem", "success", "time_denoise_s", "time_stitch_s", "time_total_s",
-            "path_length", "jerk", "failure"}
+            "path_length", "jerk", "failure", "seed"}
     assert all(set(r) == keys for r in records)
     assert all(r["success"] for r in records if r["planner"] == "rrt-connect")
     printed = capsys.readouterr().out
