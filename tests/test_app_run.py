@@ -22,7 +22,10 @@ from test_app_browser import (RENDER_TIMEOUT, ROOT, browser, colour_counts, need
 SCREENSHOT = ROOT / "docs" / "app.png"
 RUN_TIMEOUT = 240.0  # s: a 64-step run on a busy 2-core machine
 SCENE_UPDATE = 20_000  # characters of JSON: a message this big carries the samples
-VIEWPORT = {"width": 1100, "height": 720}
+SCREENSHOT_VIEWPORT = {"width": 1100, "height": 720}
+# The tabs the tests drive: software WebGL's CPU per frame grows with the pixels drawn,
+# and it competes with the server for the cores.
+VIEWPORT = {"width": 640, "height": 420}
 pytestmark = [needs_chromium, pytest.mark.slow]
 
 
@@ -102,6 +105,7 @@ def test_run_scrub_stitch_and_screenshot(page, app):
     page.get_by_text("Event ").first.wait_for(timeout=RUN_TIMEOUT * 1000)
     page.locator("text=/Stitched:|Stitching failed:/").first.wait_for(timeout=RUN_TIMEOUT * 1000)
     page.bring_to_front()
+    page.set_viewport_size(SCREENSHOT_VIEWPORT)  # the app frames the scene again for the new size
     notice = page.get_by_text("Software WebGL rendering detected")
     if notice.count():  # viser's notice covers part of the scene
         notice.locator("xpath=../..").get_by_role("button").first.click()
@@ -116,6 +120,7 @@ def test_run_scrub_stitch_and_screenshot(page, app):
     import io
     Image.open(io.BytesIO(png)).convert("RGB").quantize(128).save(SCREENSHOT, optimize=True)
     assert SCREENSHOT.stat().st_size < 1_000_000
+    page.set_viewport_size(VIEWPORT)
     assert app[1].poll() is None
 
 

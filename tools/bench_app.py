@@ -1,7 +1,15 @@
-"""The app's two speed figures: scrub latency to a real browser, and a live run's cost over the bare planner.
+"""The app's speed figures: a live run as the browser sees it, scrub latency, a run's cost over the bare planner.
 
+    python tools/bench_app.py --stream --runs 3                           # Run -> steps on the page
     python tools/bench_app.py --planner gpd-7g --samples 32 --repeats 1   # scrub latency for 7 x 32
     python tools/bench_app.py --planner gpd --samples 32 --repeats 3      # app run vs bare planner
+
+``--stream`` starts ``python app.py`` as a user does, opens it in headless Chromium, presses
+Run and times, in the page, when each step's readout shows and when the websocket frames
+arrive, against the server's own "done in X s"; it also gives each process's CPU share
+(server, Chromium's renderer and GPU process) while idle and during the run. ``--variant
+NAME=ROOT@WxH`` (repeatable) sets the checkout the app runs from and the tab's size; the
+variants' runs alternate, so machine load hits them alike.
 
 The app runs in this process (the same App as ``app.py``) with a headless Chromium
 tab connected; the bare planner is ``diffusion_steps`` consumed with nothing drawn.
@@ -14,9 +22,13 @@ latency is measured in the browser like ``tests/test_app_run.py`` does.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import statistics
+import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,8 +42,196 @@ from gpd_viz.planners import PLANNERS, Context, Options, diffusion_steps  # noqa
 from gpd_viz.scene import load_scene  # noqa: E402
 from gpd_viz.viz.app import App  # noqa: E402
 from gpd_viz.viz.scene_view import prepare  # noqa: E402
-from test_app_browser import CHROMIUM, CHROMIUM_ARGS, free_port  # noqa: E402
-from test_app_run import open_page, scrub_latencies  # noqa: E402
+from test_app_browser import CHROMIUM, CHROMIUM_ARGS, START_TIMEOUT, free_port  # noqa: E402
+from test_app_run import SCREENSHOT_VIEWPORT, open_page, scrub_latencies  # noqa: E402
+
+STREAM_PROBE = (Path(__file__).with_name("stream_probe.js")).read_text()
+RUN_TIMEOUT = 300.0  # s
+
+
+@dataclass
+class Variant:
+    """Where the app runs from and how big the tab is."""
+
+    name: str
+    root: Path
+    viewport: dict
+
+    @staticmethod
+    def parse(text: str) -> "Variant":
+        """``NAME=ROOT@WxH``; ROOT and @WxH may be left out (this checkout, the README screenshot's tab)."""
+        match = re.fullmatch(r"([\w.-]+)=([^@]*)(?:@(\d+)x(\d+))?", text)
+        if match is None:
+            raise argparse.ArgumentTypeError(f"variant {text!r}: expected NAME=ROOT@WxH")
+        root = Path(match[2] or ROOT).resolve()
+        if not (root / "app.py").exists():
+            raise argparse.ArgumentTypeError(f"variant {text!r}: no app.py in {root}")
+        viewport = {"width": int(match[3]), "height": int(match[4])} if match[3] else SCREENSHOT_VIEWPORT
+        return Variant(match[1], root, viewport)
+
+
+def cpu_seconds(pids: dict[str, list[int]]) -> dict[str, float]:
+    """User + system CPU seconds so far per role (processes that ended meanwhile count 0)."""
+    import psutil
+
+    total = {}
+    for role, ids in pids.items():
+        total[role] = 0.0
+        for pid in ids:
+            try:
+                times = psutil.Process(pid).cpu_times()
+                total[role] += times.user + times.system
+            except psutil.NoSuchProcess:
+                pass
+    return total
+
+
+def roles(server_pid: int) -> dict[str, list[int]]:
+    """This process's Chromium processes by role (browser, renderer, gpu-process, ...), and the app's server."""
+    import psutil
+
+    found: dict[str, list[int]] = {"server": [server_pid]}
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if "chrom" not in child.name():
+                continue
+            kind = next((a.split("=", 1)[1] for a in child.cmdline() if a.startswith("--type=")), "browser")
+        except psutil.NoSuchProcess:
+            continue
+        found.setdefault(kind, []).append(child.pid)
+    return found
+
+
+def shares(before: dict[str, float], after: dict[str, float], seconds: float) -> dict[str, float]:
+    """CPU % of one core per role over ``seconds``."""
+    return {role: 100 * (after[role] - before.get(role, 0.0)) / seconds for role in after}
+
+
+def stream_once(browser_type, variant: Variant, scene: Path, samples: int, logs: Path, idle_s: float,
+                omp: int | None) -> dict:
+    """One fresh app and browser: load, sit idle, press Run, wait for the last step; the page's timings."""
+    port = free_port()
+    # As a user starts it: torch picks its own thread count unless --omp says otherwise.
+    env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    env["PYTHONPATH"] = str(variant.root)
+    if omp is not None:
+        env["OMP_NUM_THREADS"] = str(omp)
+    with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
+        server = subprocess.Popen([sys.executable, str(variant.root / "app.py"), "--scene", str(scene), "--samples",
+                                   str(samples), "--port", str(port)], cwd=variant.root, env=env, stdout=out,
+                                  stderr=err)
+    try:
+        deadline = time.monotonic() + START_TIMEOUT
+        while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
+            if server.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"app did not start: {(logs / 'stderr.txt').read_text()}")
+            time.sleep(0.2)
+        browser = browser_type.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            return _measure(browser.new_page(viewport=variant.viewport), f"http://127.0.0.1:{port}", server.pid,
+                            idle_s)
+        finally:
+            browser.close()
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+def _quiet(page, quiet_s: float, timeout_s: float) -> None:
+    """Wait until the page has drawn no frame for ``quiet_s`` (it has loaded and settled)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        last = page.evaluate("window.__probe.lastFrame")
+        if page.evaluate("performance.timeOrigin + performance.now()") - last > quiet_s * 1000:
+            return
+        time.sleep(0.25)
+
+
+def _measure(page, url: str, server_pid: int, idle_s: float) -> dict:
+    page.add_init_script(STREAM_PROBE)
+    page.set_default_timeout(RUN_TIMEOUT * 1000)
+    loading = time.time()
+    page.goto(url)
+    page.get_by_role("button", name="Run").wait_for()
+    _quiet(page, 2.0, 120.0)
+    loaded_s = time.time() - loading
+    pids = roles(server_pid)
+    t0, cpu0 = time.monotonic(), cpu_seconds(pids)
+    time.sleep(idle_s)
+    t1, cpu1 = time.monotonic(), cpu_seconds(pids)
+    page.evaluate("window.__probe.reset()")
+    page.get_by_role("button", name="Run").click()
+    page.get_by_text("done in").wait_for()
+    page.get_by_text("Step t = 0 ").wait_for()
+    _quiet(page, 2.0, RUN_TIMEOUT)
+    probe = page.evaluate("window.__probe")
+    t2, cpu2 = time.monotonic(), cpu_seconds(pids)
+    start = probe["clicked"]
+    after = lambda ms: (ms - start) / 1000  # noqa: E731 - s after Run was pressed
+    batches = [(after(t), size) for t, size, _ in probe["batches"] if t >= start]
+    big = [(t, size) for t, size in batches if size >= 1000]  # scene updates, not GUI ones
+    steps = [(after(t), k) for t, k in probe["steps"]]
+    slider = [(after(t), k) for t, k in probe["slider"] if t >= start]
+    done_at = after(probe["done"])
+    frames = [(after(t), ms) for t, ms in probe["frames"] if t >= start]
+    return {
+        "loaded_s": loaded_s,
+        "server_done_s": probe["doneText"],
+        "done_shown_s": done_at,
+        "steps_shown": len({k for _, k in steps}),
+        "steps_before_done": len({k for t, k in steps if t < done_at}),
+        "slider_moves": len(slider),
+        "first_step_s": steps[0][0] if steps else float("nan"),
+        "last_step_s": steps[-1][0] if steps else float("nan"),
+        "last_frame_s": big[-1][0] if big else float("nan"),
+        "scene_updates": len(big),
+        "run_bytes": sum(size for _, size in batches),
+        "update_kb": statistics.median(size for _, size in big) / 1024 if big else float("nan"),
+        "frames": len(frames),
+        "frame_ms": statistics.median(ms for _, ms in frames) if frames else float("nan"),
+        "idle_cpu": shares(cpu0, cpu1, t1 - t0),
+        "run_cpu": shares(cpu1, cpu2, t2 - t1),
+        "trace": steps,
+        "slider_trace": slider,
+        "batch_trace": big,
+    }
+
+
+def stream(args) -> None:
+    import tempfile
+
+    variants = args.variant or [Variant("this", ROOT, SCREENSHOT_VIEWPORT)]
+    results: dict[str, list[dict]] = {v.name: [] for v in variants}
+    with sync_playwright() as p, tempfile.TemporaryDirectory() as tmp:
+        for run in range(args.runs):
+            for variant in variants:
+                logs = Path(tmp) / f"{variant.name}_{run}"
+                logs.mkdir()
+                r = stream_once(p.chromium, variant, args.scene.resolve(), args.samples, logs, args.idle, args.omp)
+                results[variant.name].append(r)
+                cpu = lambda c: ", ".join(f"{k} {v:.0f}%" for k, v in sorted(c.items()) if v >= 1)  # noqa: E731
+                print(f"{variant.name} run {run + 1}: server done {r['server_done_s']:.1f} s; page: first step "
+                      f"{r['first_step_s']:.1f} s, 'done' shown {r['done_shown_s']:.1f} s, last scene update "
+                      f"{r['last_frame_s']:.1f} s, {r['steps_before_done']} steps shown before 'done' "
+                      f"({r['steps_shown']} in all), slider moved {r['slider_moves']} times; {r['scene_updates']} scene updates of {r['update_kb']:.0f} kB "
+                      f"median ({r['run_bytes'] / 1e6:.2f} MB); {r['frames']} long frames, {r['frame_ms']:.0f} ms "
+                      f"median; CPU idle: {cpu(r['idle_cpu'])}; run: {cpu(r['run_cpu'])}", flush=True)
+                if args.trace:
+                    print("  readout (s after Run:t):", " ".join(f"{t:.1f}:{k}" for t, k in r["trace"]))
+                    print("  slider (s after Run:t):", " ".join(f"{t:.1f}:{k}" for t, k in r["slider_trace"]))
+                    print("  scene updates (s after Run:kB):", " ".join(f"{t:.1f}:{b / 1024:.0f}"
+                                                                       for t, b in r["batch_trace"]))
+    print(f"\nmedians over {args.runs} runs, {args.planner} x {args.samples}, {args.scene.name}:")
+    for name, runs in results.items():
+        med = lambda key: statistics.median(r[key] for r in runs)  # noqa: E731
+        cpu = lambda phase: ", ".join(f"{role} {statistics.median(r[phase].get(role, 0) for r in runs):.0f}%"  # noqa: E731
+                                      for role in ("server", "renderer", "gpu-process", "browser"))
+        print(f"  {name} ({next(v for v in variants if v.name == name).viewport}): server done {med('server_done_s'):.1f} s, "
+              f"first step shown {med('first_step_s'):.1f} s, last scene update {med('last_frame_s'):.1f} s, "
+              f"'done' shown {med('done_shown_s'):.1f} s after Run; steps shown before 'done' "
+              f"{med('steps_before_done'):.0f}; {med('update_kb'):.0f} kB per scene update, "
+              f"{med('scene_updates'):.0f} updates; long frames {med('frame_ms'):.0f} ms; page load "
+              f"{med('loaded_s'):.1f} s\n    CPU idle: {cpu('idle_cpu')}\n    CPU run:  {cpu('run_cpu')}")
 
 
 def main() -> None:
@@ -40,7 +240,18 @@ def main() -> None:
     parser.add_argument("--planner", default="gpd")
     parser.add_argument("--samples", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--stream", action="store_true", help="time a run as the browser sees it")
+    parser.add_argument("--runs", type=int, default=3, help="--stream: runs per variant")
+    parser.add_argument("--variant", type=Variant.parse, action="append",
+                        help="--stream: NAME=ROOT@WxH, repeatable (default: this checkout, %s)" % SCREENSHOT_VIEWPORT)
+    parser.add_argument("--idle", type=float, default=5.0, help="--stream: s of idle CPU measured before Run")
+    parser.add_argument("--omp", type=int, default=None,
+                        help="--stream: OMP_NUM_THREADS for the app (default: unset, as a user runs it)")
+    parser.add_argument("--trace", action="store_true", help="--stream: print when each step showed")
     args = parser.parse_args()
+    if args.stream:
+        stream(args)
+        return
     options = Options(samples=args.samples)
     scene_path = args.scene
     prepared = prepare(load_scene(scene_path))

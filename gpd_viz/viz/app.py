@@ -9,6 +9,7 @@ reported there and the previous scene stays on screen; a scene that cannot be pl
 from __future__ import annotations
 
 import errno
+import os
 import socket
 import sys
 import threading
@@ -17,6 +18,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import torch
 import viser
 
 from ..costs import warm_up
@@ -182,6 +184,10 @@ def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir
         steps = model_steps(options)
     except (SceneError, StartupError) as e:
         return _fail(e)
+    if "OMP_NUM_THREADS" not in os.environ:
+        # The browser showing the run mostly renders on the same cores: torch's threads then
+        # wait on each other, and a 0.4 s run took minutes (tools/bench_app.py --stream).
+        torch.set_num_threads(1)
     server = viser.ViserServer(host=host, port=port, label="gpd_viz")
     if server.get_port() != port:  # someone took the port between the check and viser binding it
         server.stop()
