@@ -82,20 +82,22 @@ def test_seeds_count_within_a_set_so_growing_one_keeps_the_others():
 # ----------------------------------------------------------------------------- workers and crashes
 
 
-def _die(context, options):
-    os._exit(3)  # the worker process dies without a word
+class Dies(Planner):
+    def run(self, context, options):
+        os._exit(3)  # the worker process dies without a word
 
 
-def _boom(context, options):
-    raise RuntimeError("boom")
+class Raises(Planner):
+    def run(self, context, options):
+        raise RuntimeError("boom")
 
 
 def resolve(name: str) -> Planner:
     """Real planners plus two that crash; module level so that spawned workers import it."""
     if name == "die":
-        return Planner("die", "kills its process", _die)
+        return Dies("die", "kills its process")
     if name == "boom":
-        return Planner("boom", "raises", _boom)
+        return Raises("boom", "raises")
     return get_planner(name)
 
 
