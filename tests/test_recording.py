@@ -128,3 +128,58 @@ def test_held_box_moves_with_the_hand(tmp_path):
     held, joints = waypoints.get("/world/held/0_held_box"), waypoints.get("/world/robot_joints")
     assert held and held == joints, (sorted(waypoints), held, joints)
     assert "/world/held/0_held_box" in steps_per_entity(out)
+
+
+def components(path: Path, store=None) -> dict[str, dict[str, list]]:
+    """Every entity's components in ``path`` (the recording, or the given store): name -> one batch a row."""
+    from rerun.chunk import RrdReader
+
+    found: dict[str, dict[str, list]] = {}
+    for chunk in RrdReader(path).stream(store=store):
+        batch = chunk.to_record_batch()
+        entity = found.setdefault(str(chunk.entity_path), {})
+        for name in batch.schema.names:
+            if ":" in name:  # Archetype:field; not the row ids and time columns
+                entity.setdefault(name, []).extend(batch.column(name).to_pylist())
+    return found
+
+
+@pytest.mark.slow
+def test_every_robot_frame_has_a_transform_path_to_the_world(recording):
+    """The 3D view's target frame is tf#/world: the URDF's link frames must reach it through the logged
+    frame-to-frame transforms (else the viewer reports "No transform path" and draws nothing there)."""
+    parent: dict[str, str] = {}
+    frames: set[str] = set()
+    for entity in components(recording).values():
+        for parents, children in zip(entity.get("Transform3D:parent_frame", []),
+                                     entity.get("Transform3D:child_frame", [])):
+            for p, c in zip(parents, children):
+                assert parent.setdefault(c, p) == p, f"{c} has two parents: {parent[c]} and {p}"
+        for batch in entity.get("CoordinateFrame:frame", []):
+            frames.update(batch)
+    assert "panda_hand" in frames, sorted(frames)
+    for frame in frames:
+        path = [frame]
+        while path[-1] in parent and len(path) < 50:
+            path.append(parent[path[-1]])
+        assert path[-1] == "tf#/world", f"{frame}: the chain {' -> '.join(path)} does not reach tf#/world"
+
+
+@pytest.mark.slow
+def test_the_blueprint_lays_out_the_debugging_views(recording):
+    from rerun.chunk import RrdReader
+
+    stores = RrdReader(recording).blueprints()
+    assert len(stores) == 1, f"{len(stores)} blueprints in the recording"
+    store = stores[0]
+    views = {}
+    for entity in components(recording, store).values():
+        if "ViewBlueprint:class_identifier" in entity:
+            views[entity["ViewBlueprint:space_origin"][0][0]] = entity["ViewBlueprint:class_identifier"][0][0]
+        if "TimePanelBlueprint:timeline" in entity:
+            assert entity["TimePanelBlueprint:timeline"] == [["diffusion_step"]]
+    assert views == {"/world": "3D", "/costs/swept-3cm": "TimeSeries", "/costs/colliding": "TimeSeries",
+                     "/stitch": "TextLog"}, views
+    targets = [e["SpatialInformation:target_frame"] for e in components(recording, store).values()
+               if "SpatialInformation:target_frame" in e]
+    assert targets == [[["tf#/world"]]], targets

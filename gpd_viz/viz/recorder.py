@@ -8,6 +8,12 @@ The robot is Rerun's own URDF support (``log_file_from_path`` + ``UrdfTree`` joi
 transforms). pybullet_data's panda.urdf names its meshes ``package://meshes/...``,
 which Rerun's loader cannot resolve (it warns and drops them), so the recorder logs a
 copy of the URDF with the mesh paths made absolute.
+
+Transform frames: everything but the robot sits in the implicit frames of its entity
+path (``tf#/world/...``); the URDF's links are named frames (``panda_link0`` ...) that
+form a tree of their own, so one static edge ``tf#/world -> panda_link0`` (the base
+stands at the world origin) joins the two, and the 3D view's target frame is
+``tf#/world``.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 import rerun.urdf as rru
 import torch
 
@@ -32,6 +39,29 @@ from .scene_view import FINGER_JOINTS, HELD_COLOR, OBSTACLE_COLORS
 APPLICATION_ID = "gpd_viz"
 ROBOT = "world/robot"
 ROBOT_JOINTS = "world/robot_joints"  # the joint transforms (frame to frame, by link name)
+WORLD_FRAME = "tf#/world"  # the implicit frame of the ``world`` entity
+
+
+def blueprint(guides: tuple[Guide, ...]) -> rrb.Blueprint:
+    """The layout for debugging a run: the 3D world at the current ``diffusion_step`` on the left; on the
+    right each guide's min and mean cost, the colliding count and the stitching log."""
+    plots = [rrb.TimeSeriesView(origin=f"/costs/{entity_name(guide.name)}", name=f"cost {guide.name}")
+             for guide in guides]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/world", name="world",
+                              spatial_information=rrb.SpatialInformation(target_frame=WORLD_FRAME)),
+            rrb.Vertical(
+                rrb.Grid(*plots) if len(plots) > 1 else plots[0],
+                rrb.TimeSeriesView(origin="/costs/colliding", name="colliding samples (sphere model)"),
+                rrb.TextLogView(origin="/stitch", name="stitch events"),
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline="diffusion_step", play_state="paused", state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
 
 
 def resolved_urdf(urdf: Path, folder: Path) -> Path:
@@ -59,6 +89,7 @@ class Recorder:
         self._context, self._guides = context, guides
         self._rec = rr.RecordingStream(APPLICATION_ID)
         self._rec.save(self.path)
+        self._rec.send_blueprint(blueprint(guides))
         self._tmp = tempfile.TemporaryDirectory(prefix="gpd_viz_urdf_")
         self._log_world(context.scene)
 
@@ -79,8 +110,11 @@ class Recorder:
             else:
                 rec.log(path, rr.Ellipsoids3D(half_sizes=[[obstacle.radius] * 3], **pose), static=True)
         urdf = resolved_urdf(Path(self._context.robot.urdf), Path(self._tmp.name))
+        # The loader, not UrdfTree.log_urdf_to_recording, which escapes the prefix's slash (one entity
+        # "world/robot" under the root). The loader logs the fixed joints on /tf_static.
         rec.log_file_from_path(urdf, entity_path_prefix=ROBOT, static=True)
-        self._urdf = rru.UrdfTree.from_file_path(urdf, entity_path_prefix=ROBOT)
+        self._urdf = rru.UrdfTree.from_file_path(urdf)  # for the joints' transforms only
+        rec.log(ROBOT, rr.Transform3D(parent_frame=WORLD_FRAME, child_frame=self._urdf.root_link().name), static=True)
         goal = hand_positions(self._context, torch.as_tensor(self._context.goal))
         if isinstance(scene.goal, PoseGoal):
             goal = np.asarray(scene.goal.position)
@@ -154,6 +188,9 @@ class Recorder:
         if trace.final_hands is not None:
             rec.log("world/stitch/final", rr.LineStrips3D([trace.final_hands], colors=[FINAL_COLOR], radii=[0.008]),
                     static=True)
+        # The events also carry diffusion_step 0 (the samples they start from), so the log view lists
+        # them on the timeline the world follows.
+        rec.set_time("diffusion_step", sequence=0)
         for index, event in enumerate(trace.events):
             rec.set_time("stitch_event", sequence=index)
             rec.log("stitch/events", rr.TextLog(event.text))
