@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -56,9 +57,11 @@ def web_viewer(rrd: Path, log: Path) -> Iterator[str]:
     http, grpc = free_port(), free_port()
     with open(log, "w") as out:
         # BROWSER=true: the CLI would open the page in a desktop browser; the test opens it itself.
+        # A session of its own: the venv's `rerun` is a Python script that starts the viewer binary as a
+        # child, which must be stopped too.
         server = subprocess.Popen([str(RERUN), "--web-viewer", "--renderer", "webgl", "--web-viewer-port", str(http),
                                    "--port", str(grpc), str(rrd)], stdout=out, stderr=subprocess.STDOUT,
-                                  env={**os.environ, "BROWSER": "true"})
+                                  env={**os.environ, "BROWSER": "true"}, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
         while not (listening(http) and listening(grpc)):
@@ -67,11 +70,12 @@ def web_viewer(rrd: Path, log: Path) -> Iterator[str]:
             time.sleep(0.2)
         yield f"http://127.0.0.1:{http}?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A{grpc}%2Fproxy&renderer=webgl"
     finally:
-        server.terminate()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(server.pid, signal.SIGTERM)
         try:
             server.wait(10)
         except subprocess.TimeoutExpired:
-            server.kill()
+            os.killpg(server.pid, signal.SIGKILL)
             server.wait()
 
 
