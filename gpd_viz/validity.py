@@ -1,9 +1,13 @@
-"""Is a problem well posed? Start and goal judged by the exact checker; pose goals solved by IK.
+"""Is a problem well posed, and which paths pass? Judged by the exact checker; pose goals solved by IK.
 
 A start or goal is valid when it is within the joint limits and collision-free under
 :class:`~gpd_viz.collision.ExactChecker`. A pose goal is turned into joints by IK:
 solutions offered by the problem are tried first, then the robot's own batched IK;
 collision-free solutions are preferred and the one nearest the start is chosen.
+:func:`resolve_goal` is the one place a goal is solved: the planners' context and the
+app's goal ghost both take its answer.
+
+:func:`paths_pass` gives the exact verdict on a batch of paths (a diffusion step's samples).
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .collision import ExactChecker
+from .collision import ExactChecker, densify
 from .robot import IKError
 from .scene import JointGoal, PoseGoal, Scene
 
@@ -70,3 +74,29 @@ def check_problem(scene: Scene, checker: ExactChecker | None = None, seed: int =
     finally:
         if own:
             checker.close()
+
+
+def paths_pass(checker: ExactChecker, paths: np.ndarray) -> np.ndarray:
+    """(M, H, 7) paths -> (M,) bool: within limits and collision-free under the exact checker, densified
+    as :meth:`ExactChecker.check_path` does.
+
+    The same verdicts as ``check_path`` per path, for less: every path's waypoints are checked before any
+    path's dense samples (a colliding sample most often collides at a waypoint, so its dense check is
+    skipped), and a configuration several paths share (the pinned start and goal) is checked once.
+    """
+    paths = np.asarray(paths, dtype=np.float64)
+    if paths.ndim != 3 or paths.shape[-1] != 7:
+        raise ValueError(f"paths must have shape (M, H, 7), got {paths.shape}")
+    verdicts: dict[bytes, bool] = {}
+
+    def free(q: np.ndarray) -> bool:
+        key = q.tobytes()
+        if key not in verdicts:
+            verdicts[key] = checker.config_problem(q) is None
+        return verdicts[key]
+
+    # pybullet judges one configuration per call: these loops are its batch.
+    passed = np.array([all(free(q) for q in path) for path in paths], dtype=bool)
+    for m in np.flatnonzero(passed):
+        passed[m] = all(free(q) for q in densify(paths[m])[0])
+    return passed

@@ -4,6 +4,10 @@ Start-up problems (bad scene file, bad checkpoint, port taken) end the program w
 line on stderr and exit status 2. Once serving, a bad scene picked in the panel is
 reported there and the previous scene stays on screen; a scene that cannot be planned
 (invalid start, unreachable goal) is shown with the reason, in the panel and on stderr.
+
+Scene and GUI updates, here too, are commands for the run panel's draw loop
+(:class:`~gpd_viz.viz.draw_loop.DrawLoop`): a scene switch takes its place between the
+loop's other work, never in the middle of a redraw or of **Play**'s animation.
 """
 
 from __future__ import annotations
@@ -98,8 +102,8 @@ class App:
                  options: Options = Options(), steps: int = 64, planner: str = "gpd"):
         self._server = server
         self._choices = choices
-        # Dropdown and camera callbacks run on viser's thread pool: one change at a time.
-        self._lock = threading.Lock()
+        self._device = options.device
+        self._lock = threading.Lock()  # select() runs on viser's thread pool: one scene loading at a time
         self._view = SceneView(server)
         # Per client: the canvas size and camera position it was last framed with.
         self._framed: dict[int, tuple[tuple[int, int], np.ndarray]] = {}
@@ -110,25 +114,31 @@ class App:
         self._status = server.gui.add_markdown("")
         self._show(prepared, label)
         self.run_panel = RunPanel(server, self._view, prepared, options, steps, planner)
-        self._add_problem(label)
+        self._loop = self.run_panel.loop
+        self._loop.call(lambda: self._add_problem(label))
         self._dropdown.on_update(lambda event: self.select(event.target.value))
         server.on_client_connect(self._on_connect)
-        server.on_client_disconnect(lambda client: self._framed.pop(client.client_id, None))
+        server.on_client_disconnect(lambda client: self._loop.post(lambda: self._framed.pop(client.client_id, None)))
 
     def select(self, label: str) -> None:
-        """Show the scene file behind a dropdown label, or the reason it cannot be shown."""
+        """Show the scene file behind a dropdown label, or the reason it cannot be shown; returns once shown."""
         with self._lock:
-            self._status.content = f"Loading `{label}`..."  # IK for a pose goal takes a moment
+            # The problem's context (pybullet, IK for a pose goal) takes a moment: built here, off the loop.
+            self._loop.post(lambda: setattr(self._status, "content", f"Loading `{label}`..."))
             try:
-                prepared = prepare(load_scene(self._choices[label]))
+                prepared = prepare(load_scene(self._choices[label]), self._device)
             except SceneError as e:
-                self._status.content = error_markdown(e, label, self._prepared.scene)
+                self._loop.call(lambda: setattr(self._status, "content",
+                                                error_markdown(e, label, self._prepared.scene)))
                 return
-            self._show(prepared, label)
-            self.run_panel.set_scene(prepared)
-            self._add_problem(label)
-            for client in self._server.get_clients().values():
-                self._frame(client)
+            self._loop.call(lambda: self._switch(prepared, label))
+
+    def _switch(self, prepared: PreparedScene, label: str) -> None:
+        self.run_panel.set_scene(prepared)  # first: stops Play and the run, which hold the old scene's nodes
+        self._show(prepared, label)
+        self._add_problem(label)
+        for client in self._server.get_clients().values():
+            self._frame(client)
 
     def _add_problem(self, label: str) -> None:
         problem = self.run_panel.problem
@@ -142,22 +152,22 @@ class App:
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         # viser's default camera sits far away and shows the Panda tiny.
-        with self._lock:
-            self._frame(client)
-        client.camera.on_update(self._on_camera_update)
+        self._loop.post(lambda: self._frame(client))
+        # The newest camera state of a client is all that counts.
+        client.camera.on_update(lambda camera: self._loop.post(lambda: self._reframe(camera),
+                                                               key=("camera", client.client_id)))
 
-    def _on_camera_update(self, camera: viser.CameraHandle) -> None:
+    def _reframe(self, camera: viser.CameraHandle) -> None:
         # A tab reports its canvas before the docked panel takes its share, and windows get
         # resized: frame again for the new size, unless the user has moved the camera since.
-        with self._lock:
-            framed = self._framed.get(camera.client.client_id)
-            if framed is None:  # disconnected meanwhile
-                return
-            size, position = framed
-            resized = (camera.image_width, camera.image_height) != size
-            untouched = np.allclose(camera.position, position, atol=1e-3)
-            if resized and untouched:
-                self._frame(camera.client)
+        framed = self._framed.get(camera.client.client_id)
+        if framed is None:  # disconnected meanwhile
+            return
+        size, position = framed
+        resized = (camera.image_width, camera.image_height) != size
+        untouched = np.allclose(camera.position, position, atol=1e-3)
+        if resized and untouched:
+            self._frame(camera.client)
 
     def _frame(self, client: viser.ClientHandle) -> None:
         frame_camera(client.camera, self._prepared)
@@ -177,7 +187,7 @@ def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir
          options: Options = Options(), planner: str = "gpd") -> int:
     """Serve the scene until interrupted; returns the exit status."""
     try:
-        prepared = prepare(load_scene(scene_path))
+        prepared = prepare(load_scene(scene_path), options.device)
         check_port_free(host, port)
         steps = model_steps(options)
     except (SceneError, StartupError) as e:

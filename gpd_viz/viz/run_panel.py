@@ -1,10 +1,12 @@
 """Running the planner from the browser: the run panel's buttons, the kept history, the drawing.
 
-Threads: viser calls the callbacks on its pool; the planner's streams run on a
-:class:`~gpd_viz.viz.runner.Worker`; one drawing thread draws whatever the sliders ask
-for, newest request first. A callback never waits for the planner or for drawing, so
-browsers stay responsive during a run, and a step that arrives while the previous one
-is still being sent is drawn as soon as the sender is free (older requests are dropped).
+Threads: one :class:`~gpd_viz.viz.draw_loop.DrawLoop` (``gpd-draw``) makes every scene and
+GUI update, and it alone sets the run state (context, worker, history, stitch trace, the
+exact verdict). viser's callbacks post commands to it and return at once; the planner's
+streams run on a :class:`~gpd_viz.viz.runner.Worker`, which computes (drawing frames, the
+exact verdict) and posts what it found. A worker's posts name their run, so those of a run
+that has been replaced are dropped. While a run streams, the loop draws at most every
+:data:`LIVE_DRAW_INTERVAL` and only the newest step; **Play** is an animation of the loop.
 """
 
 from __future__ import annotations
@@ -13,23 +15,27 @@ import dataclasses
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import viser
 
 from ..costs import PRESETS, Guide
-from ..planners import (PLANNERS, Context, Options, ProblemError, diffusion_steps, stitch_candidates,
-                        stitch_stream)
+from ..planners import PLANNERS, Options, diffusion_steps, stitch_candidates, stitch_stream
+from ..stitching import StitchResult
+from ..validity import paths_pass
 from .controls import Controls
-from .history import RunHistory, frame_from_step
+from .draw_loop import DrawLoop
+from .history import RunHistory, StepFrame, frame_from_step
 from .recorder import entity_name, write_recording
 from .run_view import RunView
 from .runner import Worker
 from .scene_view import PreparedScene, SceneView, urdf_configuration
-from .stitch_trace import StitchTrace
+from .stitch_trace import StitchTrace, counted
 
 PLAY_SECONDS = 4.0  # an animation of the chosen trajectory, whatever its number of waypoints
+PLAY_HOLD_SECONDS = 1.0  # at the end of the path, before the robot goes back to the start
 
 # s: during a run, at most one draw per this interval (every step is kept; the newest is drawn).
 LIVE_DRAW_INTERVAL = 0.2
@@ -44,90 +50,130 @@ class RunPanel:
                  steps: int, planner: str = "gpd"):
         self._server, self._scene_view = server, scene_view
         self._options = options
-        self._wanted = threading.Event()  # set: the drawing thread should draw the sliders' choice
-        self._lock = threading.RLock()  # the run state below, between callbacks and worker threads
-        self._context: Context | None = None
+        self._lock = threading.Lock()  # other threads read the run state below; only the loop sets it
+        self._prepared = prepared
+        self._context = None
         self._problem: str | None = None
         self._worker: Worker | None = None
+        self._busy: str | None = None  # "run" or "stitch" while that worker works
         self._history: RunHistory | None = None
         self._trace: StitchTrace | None = None
-        self._started = 0.0
+        self._exact: np.ndarray | None = None  # (G, N) bool: pybullet passes the run's final samples
+        self._run_options = options
         self._plotted = 0  # steps in the cost plot
-        self._playing = False
         self.controls = c = Controls(server, steps, planner, options.samples, options.seed, options.steps or steps)
         self._run_view = RunView(server, prepared.urdf, prepared.scene.robot.finger_opening)
+        self.loop = DrawLoop(self.draw, throttle=lambda: self._busy == "run", interval=LIVE_DRAW_INTERVAL)
         self.set_scene(prepared)
-        c.planner.on_update(lambda _: c.set_guides(self._preset()))
-        c.run.on_click(lambda _: self.run(step_only=False))
-        c.step.on_click(lambda _: self.run(step_only=True))
-        c.stitch.on_click(lambda _: self.stitch())
-        c.play.on_click(lambda _: self.play())
-        c.save.on_click(lambda _: self.save())
+        post = self.loop.post
+        c.planner.on_update(lambda _: post(lambda: c.set_guides(self._preset())))
+        c.run.on_click(lambda _: post(lambda: self._run(step_only=False)))
+        c.step.on_click(lambda _: post(lambda: self._run(step_only=True)))
+        c.stitch.on_click(lambda _: post(self._stitch))
+        c.play.on_click(lambda _: post(self._play))
+        c.save.on_click(lambda _: post(self._save))
         for widget in (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.event):
-            widget.on_update(lambda _: self._wanted.set())
-        threading.Thread(target=self._draw_loop, daemon=True, name="gpd-draw").start()
+            widget.on_update(lambda _: self.loop.want())
 
-    # ------------------------------------------------------------------ scene
+    # ------------------------------------------------------------------ state, for any thread
 
     @property
     def history(self) -> RunHistory | None:
         """The run on show (the one running, or the last one)."""
-        return self._history
+        with self._lock:
+            return self._history
 
     @property
     def problem(self) -> str | None:
         """Why the current scene cannot be planned, or None."""
-        return self._problem
+        with self._lock:
+            return self._problem
+
+    @property
+    def exact(self) -> np.ndarray | None:
+        """(G, N) bool: which final samples of the run on show pybullet passes; None until checked."""
+        with self._lock:
+            return self._exact
+
+    @property
+    def playing(self) -> bool:
+        return self.loop.animating
+
+    # The buttons, for callers other than the buttons (tools, tests): each returns once the loop has
+    # done it (started the run, the stitching, the animation).
 
     def set_scene(self, prepared: PreparedScene) -> None:
-        """A new scene: stop and forget the old run, check the new problem."""
+        """A new scene: stop the animation, stop and forget the old run, take the new problem's context."""
+        self.loop.call(lambda: self._set_scene(prepared))
+
+    def run(self, step_only: bool) -> None:
+        """Run (stream all steps) or Step (one step; the first Step starts a paused run)."""
+        self.loop.call(lambda: self._run(step_only))
+
+    def stitch(self) -> None:
+        self.loop.call(self._stitch)
+
+    def play(self) -> None:
+        self.loop.call(self._play)
+
+    def save(self) -> None:
+        self.loop.call(self._save)
+
+    def chosen_path(self) -> np.ndarray | None:
+        """The stitched path if there is one, else the best sample of the step on show."""
         with self._lock:
-            self._stop_worker()
-            if self._context is not None:
+            if self._trace is not None and self._trace.final is not None:
+                return self._trace.final
+            frame = self._history.frame_at(int(self.controls.step_slider.value)) if self._history else None
+            return frame.best_q if frame is not None else None
+
+    # ------------------------------------------------------------------ scene (on the loop)
+
+    def _set_scene(self, prepared: PreparedScene) -> None:
+        self.loop.stop_animation()
+        self._stop_worker()
+        with self._lock:
+            if self._context is not None and self._context is not prepared.context:
                 self._context.close()
-            self._history, self._trace, self._context = None, None, None
-            self._run_view.clear()
-            self._run_view.set_robot(prepared.urdf, prepared.scene.robot.finger_opening)
-            self._prepared = prepared
-            try:
-                self._context = Context.build(prepared.scene, device=self._options.device)
-                self._run_view.set_held(self._context.robot)
-                self._problem = None
-                self._message("")
-            except ProblemError as e:
-                self._run_view.set_held(None)
-                self._problem = str(e)
-                _say(f"{prepared.scene.name}: cannot plan: {e}")
-                self._message(f"**Cannot plan this scene:** {e}")
-            self.controls.readout.content = "No run yet: press **Run** or **Step**."
-            self.controls.record_path.value = f"recordings/{entity_name(Path(prepared.scene.source or 'scene').stem)}.rrd"
+            self._history, self._trace, self._exact = None, None, None
+            self._prepared, self._context, self._problem = prepared, prepared.context, prepared.problem
+        self._run_view.clear()
+        self._run_view.set_robot(prepared.urdf, prepared.scene.robot.finger_opening)
+        if prepared.context is not None:
+            self._run_view.set_held(prepared.context.robot)
+            self._message("")
+        else:
+            self._run_view.set_held(None)
+            _say(f"{prepared.scene.name}: cannot plan: {prepared.problem}")
+            self._message(f"**Cannot plan this scene:** {prepared.problem}")
+        self.controls.readout.content = "No run yet: press **Run** or **Step**."
+        self.controls.record_path.value = f"recordings/{entity_name(Path(prepared.scene.source or 'scene').stem)}.rrd"
 
     def _stop_worker(self) -> None:
         if self._worker is not None:
             self._worker.cancel()
-            self._worker.join(timeout=60)  # at most one planner step
+            self._worker.join(timeout=60)  # at most one planner step, or the exact check of one run
             self._worker = None
+        self._busy = None
 
-    # ------------------------------------------------------------------ run, step
+    # ------------------------------------------------------------------ run, step (on the loop)
 
     def _preset(self) -> tuple[Guide, ...]:
         return PRESETS[PLANNERS[self.controls.planner.value].preset]
 
-    def run(self, step_only: bool) -> None:
-        """Run (stream all steps) or Step (one step; the first Step starts a paused run)."""
-        with self._lock:
-            worker = self._worker
-            if worker is not None and worker.alive and self._trace is None:
-                if step_only:
-                    worker.allow()
-                else:
-                    worker.run_free()
-                return
-            self._start_run(free=not step_only)
+    def _run(self, step_only: bool) -> None:
+        if self._busy == "run":
+            if step_only:
+                self._worker.allow()
+            else:
+                self._worker.run_free()
+            return
+        self._start_run(free=not step_only)
 
     def _start_run(self, free: bool) -> None:
         c = self.controls
-        if self._context is None:
+        context = self._context
+        if context is None:
             self._message(f"**Cannot plan this scene:** {self._problem}")
             return
         guides = c.guides()
@@ -139,154 +185,168 @@ class RunPanel:
         options = dataclasses.replace(self._options, samples=int(c.samples.value), seed=int(c.seed.value),
                                       scale=float(c.scale.value), steps=int(c.steps.value))
         c.step_slider.max = options.steps  # the slider scrubs this run's T + 1 records
-        self._run_options = options
-        self._history = history = RunHistory(name, guides, options.samples, options.seed)
-        self._trace = None
+        history = RunHistory(name, guides, options.samples, options.seed)
+        with self._lock:
+            self._run_options = options
+            self._history, self._trace, self._exact = history, None, None
         self._plotted = 0
         self._run_view.new_run(len(guides))
-        c.set_run_guides(guides, self._wanted.set)
+        c.set_run_guides(guides, self.loop.want)
         c.set_events(0)
         c.event_text.content = "Press **Stitch** after a run."
-        context = self._context
         self._message(f"Running **{name}**: {len(guides)} guide(s) x {options.samples} samples...")
-        self._started = time.perf_counter()
+        started = time.perf_counter()
+        worker: Worker
 
-        def on_step(step) -> None:
+        def on_step(step) -> None:  # on the worker
             frame = frame_from_step(context, step)
             history.append(step, frame)
-            c.step_slider.value = frame.t  # follow the run as it goes
-            self._wanted.set()
+            if step.t == 0:  # only the stream's return is left: no further Step needed for it
+                worker.run_free()
+            self.loop.post(lambda: self._follow(history, frame.t), key="follow")
 
-        def on_done(_) -> None:
-            best = history.frames[-1]
-            self._message(f"**{name}** done in {time.perf_counter() - self._started:.1f} s: "
-                          f"{int((~best.colliding).sum())} of {best.colliding.size} samples collision-free "
-                          f"(sphere model). **Stitch** next, or scrub the steps.")
+        def on_done(_) -> None:  # on the worker: the exact verdict, once per run, off the loop
+            run_s = time.perf_counter() - started
+            final = history.steps[-1].q
+            passed = paths_pass(context.exact, final.flatten(0, 1).double().cpu().numpy()).reshape(final.shape[:2])
+            check_s = time.perf_counter() - started - run_s
+            self.loop.post(lambda: self._run_done(history, passed, run_s, check_s))
 
-        self._worker = Worker(lambda: diffusion_steps(PLANNERS[name], context, options, guides), on_step, on_done,
-                              self._failed("Run"), free=free).start()
+        worker = Worker(lambda: diffusion_steps(PLANNERS[name], context, options, guides), on_step, on_done,
+                        self._on_error("Run", history), free=free)
+        self._worker, self._busy = worker.start(), "run"
         if not free:
-            self._worker.allow()
+            worker.allow()
 
-    def _failed(self, what: str):
-        def on_error(text: str) -> None:
+    def _follow(self, history: RunHistory, t: int) -> None:
+        """Show the newest step of the run that is streaming."""
+        if history is self._history:
+            self.controls.step_slider.value = t
+            self.loop.want()
+
+    def _run_done(self, history: RunHistory, passed: np.ndarray, run_s: float, check_s: float) -> None:
+        if history is not self._history:
+            return
+        with self._lock:
+            self._exact = passed
+        self._busy = None
+        colliding = history.frames[-1].colliding
+        self._message(f"**{history.planner}** done in {run_s:.1f} s: {int((~colliding).sum())} of {colliding.size} "
+                      f"samples collision-free (sphere model); **{int(passed.sum())} of {passed.size} pass "
+                      f"pybullet** (exact check along the path, {check_s:.1f} s). **Stitch** next, or scrub the "
+                      "steps.")
+        self.loop.want()
+
+    def _on_error(self, what: str, owner: object):
+        def on_error(text: str) -> None:  # on the worker
             _say(f"{what.lower()} failed: {text}")
-            self._message(f"**{what} failed:** {text}")
+            self.loop.post(lambda: self._failed(what, owner, text))
         return on_error
 
-    # ------------------------------------------------------------------ stitch
+    def _failed(self, what: str, owner: object, text: str) -> None:
+        if owner is self._history or owner is self._trace:
+            self._busy = None
+            self._message(f"**{what} failed:** {text}")
 
-    def stitch(self) -> None:
+    # ------------------------------------------------------------------ stitch (on the loop)
+
+    def _stitch(self) -> None:
+        history = self._history
+        if history is None or not history.finished:
+            self._message("**Stitch** needs a finished run: press **Run** first.")
+            return
+        if self._busy is not None:
+            self._message(f"Busy: wait for the current {'run' if self._busy == 'run' else 'stitching'} to finish.")
+            return
+        context, options = self._context, self._run_options
+        candidates, final = stitch_candidates(history.steps)
+        trace = StitchTrace(context, candidates.double().cpu().numpy())
         with self._lock:
-            history = self._history
-            if history is None or not history.finished:
-                self._message("**Stitch** needs a finished run: press **Run** first.")
-                return
-            if self._worker is not None and self._worker.alive:
-                self._message("Busy: wait for the current stitching to finish.")
-                return
-            context, options = self._context, self._run_options
-            candidates, final = stitch_candidates(history.steps)
-            trace = StitchTrace(context, candidates.double().cpu().numpy())
             self._trace = trace
-            self._message(f"Stitching {len(candidates)} candidates...")
+        self._message(f"Stitching {len(candidates)} candidates...")
+        # Candidates come step by step, the final step's G x N samples last.
+        first_final = len(candidates) - int(final.sum())
 
-            def on_record(record) -> None:
-                trace.add(record)
-                self._show_events(trace)
+        def on_record(record) -> None:  # on the worker
+            self.loop.post(lambda: self._stitch_record(trace, record))
 
-            def on_done(result) -> None:
-                trace.finish(result)
-                self._show_events(trace)
-                self.controls.event.value = len(trace.events) - 1
-                verdict = (f"**Stitched:** {len(result.segments)} segments, {len(result.path)} waypoints"
-                           if result.success else f"**Stitching failed:** {result.failure}")
-                if result.smoothed is not None and result.smoothed.degree is not None:
-                    verdict += f", smoothed to a degree-{result.smoothed.degree} polynomial"
-                self._message(f"{verdict} ({result.time_s:.1f} s). Step through the events below; **Play** "
-                              f"animates the {'stitched path' if result.success else 'best sample'}.")
+        def on_done(result: StitchResult) -> None:  # on the worker
+            self.loop.post(lambda: self._stitch_done(trace, result, history, first_final))
 
-            self._worker = Worker(lambda: stitch_stream(context, candidates, options, final), on_record, on_done,
-                                  self._failed("Stitching")).start()
+        self._worker, self._busy = Worker(lambda: stitch_stream(context, candidates, options, final), on_record,
+                                          on_done, self._on_error("Stitching", trace)).start(), "stitch"
 
-    def _show_events(self, trace: StitchTrace) -> None:
+    def _stitch_record(self, trace: StitchTrace, record) -> None:
+        if trace is not self._trace:
+            return
+        events = len(trace.events)
+        trace.add(record)
+        if len(trace.events) != events:
+            self.controls.set_events(len(trace.events))
+            self.loop.want()
+
+    def _stitch_done(self, trace: StitchTrace, result: StitchResult, history: RunHistory, first_final: int) -> None:
+        if trace is not self._trace:
+            return
+        self._busy = None
+        trace.finish(result)
         self.controls.set_events(len(trace.events))
-        self._wanted.set()
+        self.controls.event.value = len(trace.events) - 1
+        self._message(f"{stitch_verdict(result, history, first_final)}. Step through the events below; **Play** "
+                      f"animates the {'path' if result.success else 'best sample'}.")
+        self.loop.want()
 
-    # ------------------------------------------------------------------ play, save
+    # ------------------------------------------------------------------ play, save (on the loop)
 
-    def chosen_path(self) -> np.ndarray | None:
-        """The stitched path if there is one, else the best sample of the step on show."""
-        with self._lock:
-            if self._trace is not None and self._trace.final is not None:
-                return self._trace.final
-            frame = self._history.frame_at(int(self.controls.step_slider.value)) if self._history else None
-            return frame.best_q if frame is not None else None
-
-    def play(self) -> None:
+    def _play(self) -> None:
+        if self.loop.animating:
+            return
         path = self.chosen_path()
         if path is None:
             self._message("Nothing to play yet: press **Run** first.")
             return
-        if self._playing:
-            return
-        self._playing = True
-        threading.Thread(target=self._animate, args=(path,), daemon=True, name="gpd-play").start()
+        self.loop.animate(self._animation(path))
 
-    def _animate(self, path: np.ndarray) -> None:
+    def _animation(self, path: np.ndarray) -> Iterator[float]:
+        """The robot along ``path``, then back at the start; a scene switch stops it between frames."""
         robot, urdf = self._scene_view.robot, self._prepared.urdf
         opening = self._prepared.scene.robot.finger_opening
         frames = np.linspace(0, len(path) - 1, min(len(path), 80)).round().astype(int)
-        try:
-            for k in frames:
-                robot.update_cfg(urdf_configuration(urdf, path[k], opening))
-                time.sleep(PLAY_SECONDS / len(frames))
-            time.sleep(1.0)
-            robot.update_cfg(urdf_configuration(urdf, self._prepared.scene.start, opening))
-        finally:
-            self._playing = False
+        for k in frames:
+            robot.update_cfg(urdf_configuration(urdf, path[k], opening))
+            yield PLAY_SECONDS / len(frames)
+        yield PLAY_HOLD_SECONDS
+        robot.update_cfg(urdf_configuration(urdf, self._prepared.scene.start, opening))
 
-    def save(self) -> None:
-        with self._lock:
-            history, trace, context = self._history, self._trace, self._context
+    def _save(self) -> None:
+        history, trace, context = self._history, self._trace, self._context
         if history is None or len(history) == 0:
             self._message("Nothing to save yet: press **Run** first.")
             return
         path = Path(self.controls.record_path.value)
 
-        def write() -> None:
+        def write() -> None:  # a file takes seconds: off the loop, which only gets the verdict
             try:
                 written = write_recording(path, context, history.guides, history.frames, trace)
             except (OSError, ValueError) as e:
-                self._failed("Saving")(str(e))
+                _say(f"saving failed: {e}")
+                self.loop.post(lambda: self._message(f"**Saving failed:** {e}"))
                 return
-            self._message(f"Saved `{written}` ({len(history)} steps). Open it with `rerun {written}`.")
             _say(f"saved recording {written}")
+            self.loop.post(lambda: self._message(f"Saved `{written}` ({len(history)} steps). Open it with "
+                                                 f"`rerun {written}`."))
 
         threading.Thread(target=write, daemon=True, name="gpd-save").start()
 
-    # ------------------------------------------------------------------ drawing
+    # ------------------------------------------------------------------ drawing (on the loop)
 
     def _message(self, text: str) -> None:
         self.controls.message.content = text
 
-    def _draw_loop(self) -> None:
-        while True:
-            self._wanted.wait()
-            self._wanted.clear()
-            try:
-                self.draw()
-            except Exception as e:  # noqa: BLE001 - a drawing bug must not end the drawing thread
-                _say(f"drawing failed: {type(e).__name__}: {e}")
-            worker = self._worker
-            if worker is not None and worker.alive:  # streaming: leave the cores to the planner between draws
-                time.sleep(LIVE_DRAW_INTERVAL)
-
     def draw(self) -> None:
         """Draw the step, waypoint and stitch event the sliders ask for."""
         c = self.controls
-        with self._lock:
-            history, trace = self._history, self._trace
+        history, trace = self._history, self._trace
         if history is None:
             return
         frame = history.frame_at(int(c.step_slider.value))
@@ -294,7 +354,7 @@ class RunPanel:
             return
         waypoint = min(int(c.waypoint.value), len(frame.best_q) - 1)
         self._run_view.show_step(frame, waypoint, c.arrows_on(), float(c.arrow_scale.value), c.samples_on.value)
-        c.readout.content = readout(history, frame)
+        c.readout.content = readout(history, frame, self._exact)
         if len(history) != self._plotted:
             self._plotted = len(history)
             c.plot_costs(*history.cost_series())
@@ -305,14 +365,54 @@ class RunPanel:
                 c.event_text.content = f"**Event {event + 1} / {len(trace.events)}:** {trace.events[event].text}"
 
 
-def readout(history: RunHistory, frame) -> str:
-    """Step, per-guide min / mean cost and colliding samples, as a markdown table."""
+def readout(history: RunHistory, frame: StepFrame, exact: np.ndarray | None = None) -> str:
+    """Step, per-guide min / mean cost and colliding samples (sphere model), as a markdown table.
+
+    At step 0 (the run's final samples) also pybullet's verdict ``exact`` (G, N) beside the sphere
+    model's, or that it is being computed.
+    """
     g, n = frame.cost.shape
+    final = frame.t == 0
+    checking = "checking..."
     rows = [f"**Step t = {frame.t}** ({history.planner}, {g} guide(s) x {n} samples, best: guide "
             f"{frame.best[0] + 1} sample {frame.best[1]})", "",
-            "| guide | min cost | mean cost | colliding |", "|---|---|---|---|"]
+            "| guide | min cost | mean cost | colliding (spheres) |" + (" free (pybullet) |" if final else ""),
+            "|---|---|---|---|" + ("---|" if final else "")]
     for i, guide in enumerate(history.guides):
-        rows.append(f"| {guide.name} | {frame.cost_min[i]:.3g} | {frame.cost_mean[i]:.3g} | "
-                    f"{int(frame.colliding[i].sum())} / {n} |")
-    rows.append(f"| **all** | | | **{int(frame.colliding.sum())} / {g * n}** |")
+        row = (f"| {guide.name} | {frame.cost_min[i]:.3g} | {frame.cost_mean[i]:.3g} | "
+               f"{int(frame.colliding[i].sum())} / {n} |")
+        if final:
+            row += f" {checking if exact is None else int(exact[i].sum())} / {n} |"
+        rows.append(row)
+    row = f"| **all** | | | **{int(frame.colliding.sum())} / {g * n}** |"
+    if final:
+        row += f" **{checking if exact is None else int(exact.sum())} / {g * n}** |"
+    rows.append(row)
+    if final:
+        verdict = ("pybullet's check is running" if exact is None else
+                   f"**{int(exact.sum())} by pybullet** (the exact check: collision-free along the path, within "
+                   "limits)")
+        rows += ["", f"Final samples free: {int((~frame.colliding).sum())} of {g * n} by the sphere model, {verdict}."]
     return "\n".join(rows)
+
+
+def stitch_verdict(result: StitchResult, history: RunHistory, first_final: int) -> str:
+    """One line on a stitching result: stitched, nothing to stitch (the best final sample was free), or failed.
+
+    ``first_final``: the candidate index where the run's final samples begin.
+    """
+    if not result.success:
+        return f"**Stitching failed:** {result.failure} ({result.time_s:.1f} s)"
+    segments = result.segments
+    stitches = sum(s.kind == "stitch" for s in segments)
+    if stitches == 0 and len(segments) == 1:
+        index = segments[0].candidate - first_final
+        which = (f"guide {index // history.samples + 1} sample {index % history.samples}" if index >= 0
+                 else f"candidate {segments[0].candidate}")
+        return (f"**Nothing to stitch:** the best final sample ({which}) is collision-free under pybullet, kept "
+                f"as it is ({counted(len(result.path), 'waypoint')}, {result.time_s:.1f} s)")
+    made = counted(stitches, "RRT-Connect stitch", "RRT-Connect stitches")
+    verdict = f"**Stitched:** {counted(len(segments), 'segment')} ({made}), {counted(len(result.path), 'waypoint')}"
+    if result.smoothed is not None and result.smoothed.degree is not None:
+        verdict += f", smoothed to a degree-{result.smoothed.degree} polynomial"
+    return f"{verdict} ({result.time_s:.1f} s)"

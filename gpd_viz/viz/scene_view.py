@@ -1,9 +1,11 @@
 """One scene drawn in viser: obstacles, the Panda at the start, a translucent ghost at the goal.
 
-Everything about a scene that can fail (reading the robot's URDF, IK for a pose goal)
+Everything about a scene that can fail (reading the robot's URDF, the planning problem)
 happens in :func:`prepare`, before anything is sent to a browser, so a bad scene never
-leaves a half-drawn view. :class:`SceneView` then only draws, and :func:`frame_camera`
-points a client's camera at the result.
+leaves a half-drawn view. :func:`prepare` builds the planners' :class:`~gpd_viz.planners.Context`,
+and the ghost stands at that context's goal: the goal the planner plans to, solved once
+(:func:`gpd_viz.validity.resolve_goal`, with the exact checker). :class:`SceneView` then
+only draws, and :func:`frame_camera` points a client's camera at the result.
 
 Scenes store quaternions in x y z w order, viser wants w x y z: every conversion goes
 through :func:`wxyz_from_xyzw`.
@@ -23,9 +25,10 @@ import viser.transforms as vtf
 import yourdfpy
 from viser.extras import ViserUrdf
 
-from ..collision import SphereChecker
-from ..robot import ARM_JOINTS, IKError, Robot, panda_urdf_path
-from ..scene import Box, Cylinder, JointGoal, Obstacle, PoseGoal, Scene, SceneError, Sphere
+from ..planners import Context, ProblemError
+from ..robot import ARM_JOINTS, Robot, panda_urdf_path
+from ..scene import Box, Cylinder, Obstacle, PoseGoal, Scene, SceneError, Sphere
+from ..validity import check_problem
 
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 OBSTACLE_COLORS = {Box: (196, 168, 132), Cylinder: (150, 160, 176), Sphere: (206, 128, 112)}
@@ -71,22 +74,28 @@ def load_urdf(path: str) -> yourdfpy.URDF:
 
 @dataclass(frozen=True)
 class PreparedScene:
-    """A scene checked against the robot, with all that drawing it needs."""
+    """A scene checked against the robot, with all that drawing and planning it need."""
 
     scene: Scene
     urdf: yourdfpy.URDF
-    goal_joints: np.ndarray | None  # (7,); None when IK found no solution for a pose goal
+    goal_joints: np.ndarray | None  # (7,) the planner's goal; None when IK found no solution for a pose goal
     goal_problem: str | None  # why goal_joints is None
     outline: np.ndarray  # (N, 3) points whose convex hull holds the robot (at start and goal), goal and obstacles
     held: tuple[tuple[Box, np.ndarray, bool], ...] = ()  # held boxes: world pose (4, 4) at start / at goal (True)
+    context: Context | None = None  # the planners' context; None when the problem is invalid
+    problem: str | None = None  # why there is no context
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return self.outline.min(axis=0), self.outline.max(axis=0)
 
 
-def prepare(scene: Scene) -> PreparedScene:
-    """Load the scene's robot, solve its goal, outline it. Raises SceneError for an unusable robot."""
+def prepare(scene: Scene, device: str = "cpu") -> PreparedScene:
+    """Load the scene's robot, build its planning context (which solves the goal), outline it.
+
+    Raises SceneError for an unusable robot or goal link; an invalid problem (start or goal) is
+    reported in ``problem``. The caller owns ``context`` (close it when the scene goes).
+    """
     urdf_path = str(scene.robot.urdf or panda_urdf_path())
     try:
         robot = Robot(urdf_path, finger_opening=scene.robot.finger_opening, dtype=torch.float64)
@@ -100,7 +109,12 @@ def prepare(scene: Scene) -> PreparedScene:
                           attached=scene.robot.attached)
         except ValueError as e:
             raise SceneError(scene.source, "robot.attached", str(e)) from None
-    goal_joints, goal_problem = _goal_joints(robot, scene)
+    if isinstance(scene.goal, PoseGoal):
+        try:
+            robot.link_index(scene.goal.link)
+        except ValueError as e:
+            raise SceneError(scene.source, "goal.link", str(e)) from None
+    context, problem, goal_joints, goal_problem = _context(scene, device)
     configurations = [np.asarray(scene.start)] + ([goal_joints] if goal_joints is not None else [])
     link_origins = robot.link_transforms(torch.tensor(np.stack(configurations)))[..., :3, 3].reshape(-1, 3).numpy()
     corners = [_box_corners(origin, np.eye(3), np.full(3, LINK_MARGIN)) for origin in link_origins]
@@ -111,27 +125,20 @@ def prepare(scene: Scene) -> PreparedScene:
     poses = robot.held_poses(torch.tensor(np.stack(configurations))).numpy()  # (K, A, 4, 4)
     held = tuple((a.box, poses[k, i], k == 1) for k in range(len(configurations))
                  for i, a in enumerate(scene.robot.attached))
-    return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners), held)
+    return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners), held, context, problem)
 
 
-def _goal_joints(robot: Robot, scene: Scene) -> tuple[np.ndarray | None, str | None]:
-    goal = scene.goal
-    if isinstance(goal, JointGoal):
-        return np.asarray(goal.joints), None
-    assert isinstance(goal, PoseGoal)
+def _context(scene: Scene, device: str) -> tuple[Context | None, str | None, np.ndarray | None, str | None]:
+    """The planning context, why there is none, the goal joints and why there are none."""
     try:
-        robot.link_index(goal.link)
-    except ValueError as e:
-        raise SceneError(scene.source, "goal.link", str(e)) from None
-    # The scene's own candidates first, then the start, and only collision-free
-    # solutions: the ghost should look like a goal the planner could reach.
-    seeds = torch.tensor([*goal.candidates, scene.start], dtype=robot.dtype)
-    try:
-        q = robot.ik(goal.position, goal.quaternion_xyzw, link=goal.link, seeds=seeds, near=seeds[-1],
-                     valid=SphereChecker(scene, robot).valid, generator=torch.Generator().manual_seed(0))
-    except IKError as e:
-        return None, str(e)
-    return q.numpy(), None
+        context = Context.build(scene, device=device)
+    except ProblemError as e:
+        # Nothing can be planned (say, the start collides); the ghost still shows the goal as the
+        # planner resolves it, when it can be resolved.
+        report = check_problem(scene)
+        goal = None if report.goal is None else np.asarray(report.goal, dtype=np.float64)
+        return None, str(e), goal, None if goal is not None else report.goal_problem
+    return context, None, context.goal, None
 
 
 def _rotation(quaternion_xyzw) -> np.ndarray:

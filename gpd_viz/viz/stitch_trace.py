@@ -19,6 +19,11 @@ from ..stitching import Segment, Smoothed, StitchAttempt, StitchResult, WindowCh
 from .history import hand_positions
 
 
+def counted(n: int, noun: str, plural: str | None = None) -> str:
+    """``1 segment``, ``2 segments``."""
+    return f"{n} {noun if n == 1 else plural or noun + 's'}"
+
+
 @dataclass(frozen=True)
 class StitchEvent:
     text: str
@@ -81,8 +86,12 @@ class StitchTrace:
         if result.success:
             self.final = result.final
             self.final_hands = hand_positions(self.context, torch.as_tensor(self.final))
-            self._event(f"success: {len(result.segments)} segments, {len(self.final)} waypoints, "
-                        f"{result.time_s:.2f} s", self.final[-1])
+            if len(result.segments) == 1 and result.segments[0].kind == "candidate":
+                what = f"nothing to stitch: candidate {result.segments[0].candidate} is free, kept as it is"
+            else:
+                what = counted(len(result.segments), "segment")
+            self._event(f"success: {what}, {counted(len(self.final), 'waypoint')}, {result.time_s:.2f} s",
+                        self.final[-1])
         else:
             where = self.events[-1].configuration if self.events else self.candidates[0, 0]
             self._event(f"failed: {result.failure}", where)
