@@ -100,7 +100,7 @@ def test_run_scrub_stitch_and_screenshot(page, app):
     wait_for_readout(page, 8)
     page.get_by_role("button", name="Stitch").click()
     page.get_by_text("Event ").first.wait_for(timeout=RUN_TIMEOUT * 1000)
-    page.locator("text=/Stitched:|Stitching failed:/").first.wait_for(timeout=RUN_TIMEOUT * 1000)
+    page.locator("text=/Stitched:|Nothing to stitch:|Stitching failed:/").first.wait_for(timeout=RUN_TIMEOUT * 1000)
     page.bring_to_front()
     notice = page.get_by_text("Software WebGL rendering detected")
     if notice.count():  # viser's notice covers part of the scene

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import viser
 
-from conftest import ROOT, SCENES
+from conftest import SCENES
 from gpd_viz.planners import Context, Options
 from gpd_viz.robot import ARM_JOINTS
 from gpd_viz.scene import load_scene
@@ -30,7 +30,7 @@ from gpd_viz.stitching import Segment, StitchResult
 from gpd_viz.viz import run_panel
 from gpd_viz.viz.app import App
 from gpd_viz.viz.history import RunHistory
-from gpd_viz.viz.scene_view import SceneView, load_urdf, prepare
+from gpd_viz.viz.scene_view import SceneView, prepare
 from test_app_browser import SMALL_VIEWPORT, browser, free_port, needs_chromium  # noqa: F401
 from test_app_run import RUN_TIMEOUT, choose, open_page
 
@@ -232,7 +232,7 @@ def test_a_free_final_sample_is_kept_and_the_message_says_so(served, pages, scen
     assert app.run_panel.exact.all()  # nothing in the way
     pages[1].get_by_role("button", name="Stitch").click()
     for page in pages:
-        page.get_by_text("Nothing to stitch:").wait_for(timeout=RUN_TIMEOUT * 1000)
+        page.get_by_text("Nothing to stitch:", exact=True).wait_for(timeout=RUN_TIMEOUT * 1000)
     message = app.run_panel.controls.message.content
     assert re.search(r"the best final sample \(guide 1 sample \d+\) is collision-free under pybullet, kept as it "
                      r"is \(50 waypoints, \d+\.\d s\)", message), message
@@ -248,11 +248,19 @@ def test_scene_switch_during_a_run_with_two_clients(served, pages, clean):
     app, _, senders = served
     panel = app.run_panel
     senders.threads.clear()
+    # A longer run than the others, and the second tab's scene list open before it starts: the switch
+    # comes while the run streams, on a busy machine too.
+    panel.loop.call(lambda: setattr(panel.controls.samples, "value", 3 * SAMPLES))
+    pages[1].get_by_role("combobox", name="Scene").click()
     pages[0].get_by_role("button", name="Run").click()
     wait_until(lambda: panel.history is not None and len(panel.history) >= 3, "the run's first steps")
     running = panel.history
-    show_scene(app, pages, "tabletop.json", "tabletop")
-    assert not running.finished, "the run ended before the switch: the test needs a longer run (SAMPLES)"
+    pages[1].get_by_role("option", name="tabletop.json", exact=True).click()
+    for page in pages:
+        page.get_by_text("tabletop (tabletop.json)").wait_for()
+        page.get_by_text("No run yet").wait_for()
+    assert not running.finished, "the run ended before the switch: the test needs a longer run"
+    panel.loop.call(lambda: setattr(panel.controls.samples, "value", SAMPLES))
     assert panel.history is None and panel.exact is None
     time.sleep(2 * run_panel.LIVE_DRAW_INTERVAL)  # anything the old run still had queued is drawn by now
     for page in pages:

@@ -3,6 +3,8 @@
 A :class:`Worker` pulls records from a generator and hands each to a callback. It runs
 freely (Run) or one record per :meth:`Worker.allow` (Step); the GUI never waits for it.
 Errors end the worker and go to ``on_error`` as text, never up into viser's threads.
+The callbacks run on the worker thread: in the app they compute and post their results
+to the draw loop (:mod:`gpd_viz.viz.draw_loop`), and never touch the scene or the GUI.
 """
 
 from __future__ import annotations
