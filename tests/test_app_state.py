@@ -173,6 +173,7 @@ def pages(browser, served):  # noqa: F811
 
 def show_scene(app: App, pages, label: str, name: str) -> None:
     """Pick a scene in the second tab; both tabs show it."""
+    pages[1].bring_to_front()  # a background tab draws no frames, and a click waits for one
     choose(pages[1], "Scene", label)
     for page in pages:
         page.get_by_text(f"{name} ({label})").wait_for()
@@ -181,6 +182,7 @@ def show_scene(app: App, pages, label: str, name: str) -> None:
 
 
 def run_in(page, app: App) -> None:
+    page.bring_to_front()
     page.get_by_role("button", name="Run").click()
     page.get_by_text("done in").wait_for(timeout=RUN_TIMEOUT * 1000)
     wait_until(lambda: app.run_panel.exact is not None, "the exact verdict")
@@ -247,17 +249,21 @@ def test_a_free_final_sample_is_kept_and_the_message_says_so(served, pages, scen
 def test_scene_switch_during_a_run_with_two_clients(served, pages, clean):
     app, _, senders = served
     panel = app.run_panel
+    show_scene(app, pages, "tabletop.json", "tabletop")
     senders.threads.clear()
-    # A longer run than the others, and the second tab's scene list open before it starts: the switch
-    # comes while the run streams, on a busy machine too.
-    panel.loop.call(lambda: setattr(panel.controls.samples, "value", 3 * SAMPLES))
+    # The most samples the panel takes, the second tab's scene list open before the run starts, and a
+    # switch to a joint goal (no IK to solve): the switch comes while the run streams, on a busy machine too.
+    panel.loop.call(lambda: setattr(panel.controls.samples, "value", panel.controls.samples.max))
+    pages[1].bring_to_front()
     pages[1].get_by_role("combobox", name="Scene").click()
+    pages[0].bring_to_front()
     pages[0].get_by_role("button", name="Run").click()
     wait_until(lambda: panel.history is not None and len(panel.history) >= 3, "the run's first steps")
     running = panel.history
-    pages[1].get_by_role("option", name="tabletop.json", exact=True).click()
+    pages[1].bring_to_front()
+    pages[1].get_by_role("option", name="dresser.json", exact=True).click()
     for page in pages:
-        page.get_by_text("tabletop (tabletop.json)").wait_for()
+        page.get_by_text("dresser (dresser.json)").wait_for()
         page.get_by_text("No run yet").wait_for()
     assert not running.finished, "the run ended before the switch: the test needs a longer run"
     panel.loop.call(lambda: setattr(panel.controls.samples, "value", SAMPLES))
@@ -285,6 +291,7 @@ def test_scene_switch_during_play_with_two_clients(served, pages, monkeypatch, c
     monkeypatch.setattr(run_panel, "PLAY_SECONDS", 60.0)  # the switch surely comes in the middle of it
     senders.threads.clear()
     start = np.asarray(app._prepared.scene.start)
+    pages[0].bring_to_front()
     pages[0].get_by_role("button", name="Play").click()
     wait_until(lambda: panel.playing, "Play")
     wait_until(lambda: not np.allclose(shown_joints(app._view.robot), start, atol=1e-3), "the robot to move")
