@@ -21,26 +21,48 @@ def port_number(text: str) -> int:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description="Serve a scene and the GPD planner's every diffusion step to a "
-                                                 "web browser (viser), or record a plan for Rerun.")
-    parser.add_argument("--scene", type=Path, default=SCENES_DIR / "dresser.json",
-                        help="scene JSON file to show first (default: %(default)s)")
-    parser.add_argument("--checkpoint", type=Path, default=None,
-                        help="polynomial prior checkpoint (default: checkpoints/gpd_panda.pt)")
-    parser.add_argument("--waypoint-checkpoint", type=Path, default=None,
-                        help="waypoint-space model for the waypoint planner (default: checkpoints/waypoint_panda.pt)")
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="address to listen on (default: %(default)s, this machine only)")
+    parser = argparse.ArgumentParser(
+        description="Serve a scene and the GPD planner's every diffusion step to a "
+        "web browser (viser), or record a plan for Rerun."
+    )
+    parser.add_argument(
+        "--scene",
+        type=Path,
+        default=SCENES_DIR / "dresser.json",
+        help="scene JSON file to show first (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--checkpoint", type=Path, default=None, help="polynomial prior checkpoint (default: checkpoints/gpd_panda.pt)"
+    )
+    parser.add_argument(
+        "--waypoint-checkpoint",
+        type=Path,
+        default=None,
+        help="waypoint-space model for the waypoint planner (default: checkpoints/waypoint_panda.pt)",
+    )
+    parser.add_argument(
+        "--host", default="127.0.0.1", help="address to listen on (default: %(default)s, this machine only)"
+    )
     parser.add_argument("--port", type=port_number, default=8080, help="port to listen on (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default: %(default)s)")
     parser.add_argument("--planner", choices=APP_PLANNERS, default="gpd", help="planner (default: %(default)s)")
     parser.add_argument("--samples", type=int, default=32, help="samples per guide (default: %(default)s)")
-    parser.add_argument("--steps", type=int, default=None,
-                        help="diffusion steps T (default: the model's; fewer respace its schedule)")
-    parser.add_argument("--scenes-dir", type=Path, default=SCENES_DIR,
-                        help="folder whose *.json files the scene dropdown lists (default: %(default)s)")
-    parser.add_argument("--record", type=Path, default=None, metavar="OUT.rrd",
-                        help="with --headless: plan once, write this Rerun recording and exit")
+    parser.add_argument(
+        "--steps", type=int, default=None, help="diffusion steps T (default: the model's; fewer respace its schedule)"
+    )
+    parser.add_argument(
+        "--scenes-dir",
+        type=Path,
+        default=SCENES_DIR,
+        help="folder whose *.json files the scene dropdown lists (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="OUT.rrd",
+        help="with --headless: plan once, write this Rerun recording and exit",
+    )
     parser.add_argument("--headless", action="store_true", help="no server: plan once and write --record")
     args = parser.parse_args(argv)
     if args.headless != (args.record is not None):
@@ -65,5 +87,13 @@ if __name__ == "__main__":
         sys.exit(record(args.scene, args.record, args.planner, options))
     from gpd_viz.viz.app import main
 
-    sys.exit(main(args.scene, host=args.host, port=args.port, scenes_dir=args.scenes_dir, options=options,
-                  planner=args.planner))
+    sys.exit(
+        main(
+            args.scene,
+            host=args.host,
+            port=args.port,
+            scenes_dir=args.scenes_dir,
+            options=options,
+            planner=args.planner,
+        )
+    )

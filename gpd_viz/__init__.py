@@ -20,18 +20,38 @@ from typing import TYPE_CHECKING, Any
 
 _HOMES = {
     # problems
-    "Scene": "scene", "SceneError": "scene", "load_scene": "scene", "save_scene": "scene",
-    "Box": "scene", "Cylinder": "scene", "Sphere": "scene", "JointGoal": "scene", "PoseGoal": "scene",
+    "Scene": "scene",
+    "SceneError": "scene",
+    "load_scene": "scene",
+    "save_scene": "scene",
+    "Box": "scene",
+    "Cylinder": "scene",
+    "Sphere": "scene",
+    "JointGoal": "scene",
+    "PoseGoal": "scene",
     "load_problems": "importers",
     # robot and collision checking
-    "Robot": "robot", "READY": "robot", "ExactChecker": "collision", "SphereChecker": "collision",
+    "Robot": "robot",
+    "READY": "robot",
+    "ExactChecker": "collision",
+    "SphereChecker": "collision",
     # guidance
-    "Guide": "costs", "GuideKind": "costs", "PRESETS": "costs", "Preset": "costs",
+    "Guide": "costs",
+    "GuideKind": "costs",
+    "PRESETS": "costs",
+    "Preset": "costs",
     "Space": "diffusion.denoiser",
     # planning and judging
-    "PLANNERS": "planners", "Context": "planners", "Options": "planners", "Plan": "planners",
-    "ProblemError": "planners", "get_planner": "planners", "diffusion_steps": "planners", "load_model": "planners",
-    "judge": "evaluation", "path_length": "evaluation",
+    "PLANNERS": "planners",
+    "Context": "planners",
+    "Options": "planners",
+    "Plan": "planners",
+    "ProblemError": "planners",
+    "get_planner": "planners",
+    "diffusion_steps": "planners",
+    "load_model": "planners",
+    "judge": "evaluation",
+    "path_length": "evaluation",
 }
 
 __all__ = sorted(_HOMES)

@@ -74,9 +74,19 @@ def run_problem(problem: Problem, planners: list[Planner], options: Options) -> 
                 continue
             failure = plan.failure or judge(context, plan.path)
             ok = failure is None
-            yield Record(planner.name, problem.set, problem.name, ok, plan.time_denoise_s, plan.time_stitch_s,
-                         plan.time_total_s, path_length(plan.path) if ok else None, jerk(plan.path) if ok else None,
-                         failure, seed)
+            yield Record(
+                planner.name,
+                problem.set,
+                problem.name,
+                ok,
+                plan.time_denoise_s,
+                plan.time_stitch_s,
+                plan.time_total_s,
+                path_length(plan.path) if ok else None,
+                jerk(plan.path) if ok else None,
+                failure,
+                seed,
+            )
 
 
 def run(problems: list[Problem], planners: list[Planner], options: Options) -> Iterator[Record]:
@@ -184,14 +194,15 @@ def _run_processes(tasks: list[Task], options: Options, workers: int, resolve: R
                     process.join()
                     for name in task.planners:
                         if name not in reported:
-                            yield _failed(task.problem, name, task.seed,
-                                          f"error: worker died (exit code {process.exitcode})")
+                            yield _failed(
+                                task.problem, name, task.seed, f"error: worker died (exit code {process.exitcode})"
+                            )
                     del busy[conn]
                     conn.close()
                     if pending:
                         idle.append(start())
     finally:
-        for conn, process in idle:
+        for conn, _ in idle:
             try:
                 conn.send(None)
             except OSError:
@@ -213,8 +224,12 @@ def _run_ray(tasks: list[Task], options: Options, address: str, resolve: Resolve
         import ray
     except ImportError:
         raise ValueError("--ray-address: Ray is not installed; pip install 'gpd_viz[ray]'") from None
-    ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
-             log_to_driver=False, include_dashboard=False)
+    ray.init(
+        address=None if address == "local" else address,
+        ignore_reinit_error=True,
+        log_to_driver=False,
+        include_dashboard=False,
+    )
     remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
     refs = {remote.remote(task, options, resolve): task for task in tasks}
     while refs:
@@ -223,12 +238,19 @@ def _run_ray(tasks: list[Task], options: Options, address: str, resolve: Resolve
         try:
             yield from ray.get(ref)
         except Exception as e:  # a crashed task or a lost worker: its planners fail, the run goes on
-            yield from (_failed(task.problem, name, task.seed, f"error: worker died ({type(e).__name__})")
-                        for name in task.planners)
+            yield from (
+                _failed(task.problem, name, task.seed, f"error: worker died ({type(e).__name__})")
+                for name in task.planners
+            )
 
 
-def run_tasks(tasks: list[Task], options: Options, workers: int = 1, ray_address: str | None = None,
-              resolve: Resolve = get_planner) -> Iterator[Record]:
+def run_tasks(
+    tasks: list[Task],
+    options: Options,
+    workers: int = 1,
+    ray_address: str | None = None,
+    resolve: Resolve = get_planner,
+) -> Iterator[Record]:
     """The records of ``tasks``, in the order they finish.
 
     ``workers`` > 1: that many spawned processes, one torch / OpenMP thread each, one task at
@@ -283,8 +305,20 @@ def _stat(values: list[float], q: float) -> str:
     return f"{np.percentile(values, q):.3f}" if values else "-"
 
 
-COLUMNS = ("planner", "n", "success %", "95% CI", "denoise med", "denoise p90", "stitch med", "stitch p90",
-           "total med", "total p90", "length med", "jerk med")
+COLUMNS = (
+    "planner",
+    "n",
+    "success %",
+    "95% CI",
+    "denoise med",
+    "denoise p90",
+    "stitch med",
+    "stitch p90",
+    "total med",
+    "total p90",
+    "length med",
+    "jerk med",
+)
 
 
 def summary_rows(records: list[Record]) -> dict[str, list[tuple[str, ...]]]:
@@ -304,12 +338,21 @@ def summary_rows(records: list[Record]) -> dict[str, list[tuple[str, ...]]]:
         for planner, rs in by_planner.items():
             good = [r for r in rs if r.success]
             times = {k: [getattr(r, f"time_{k}_s") for r in rs] for k in ("denoise", "stitch", "total")}
-            rows.append((planner, str(len(rs)), *success_cell(len(good), len(rs)),
-                         _stat(times["denoise"], 50), _stat(times["denoise"], 90),
-                         _stat(times["stitch"], 50), _stat(times["stitch"], 90),
-                         _stat(times["total"], 50), _stat(times["total"], 90),
-                         _stat([r.path_length for r in good], 50),
-                         f"{np.median([r.jerk for r in good]):.0f}" if good else "-"))
+            rows.append(
+                (
+                    planner,
+                    str(len(rs)),
+                    *success_cell(len(good), len(rs)),
+                    _stat(times["denoise"], 50),
+                    _stat(times["denoise"], 90),
+                    _stat(times["stitch"], 50),
+                    _stat(times["stitch"], 90),
+                    _stat(times["total"], 50),
+                    _stat(times["total"], 90),
+                    _stat([r.path_length for r in good], 50),
+                    f"{np.median([r.jerk for r in good]):.0f}" if good else "-",
+                )
+            )
         tables[name] = rows
     return tables
 
@@ -361,24 +404,35 @@ def paper_tables(records: list[Record]) -> str:
         share, interval = success_cell(sum(r.success for r in rs), len(rs), digits)
         return share if share == "-" else f"{share} [{interval}]"
 
-    lines = ["| planner | " + " | ".join(f"{s} (n={count[s]})" for s in sets) + " | all |",
-             "|---|" + "---|" * (len(sets) + 1)]
+    lines = [
+        "| planner | " + " | ".join(f"{s} (n={count[s]})" for s in sets) + " | all |",
+        "|---|" + "---|" * (len(sets) + 1),
+    ]
     for p in planners:
-        lines.append(f"| {p} | " + " | ".join(rate(cell[(p, s)], 0) for s in sets) +
-                     f" | {rate([r for s in sets for r in cell[(p, s)]], 1)} |")
+        lines.append(
+            f"| {p} | "
+            + " | ".join(rate(cell[(p, s)], 0) for s in sets)
+            + f" | {rate([r for s in sets for r in cell[(p, s)]], 1)} |"
+        )
     invalid = _invalid_problems(records)
     for s in sets:
         if count[s] == 0:
             lines.append(f"\n{s}: no valid problem ({len(invalid[s])} invalid), not rated")
-    lines += ["", "| planner | denoise med (s) | stitch med (s) | total med (s) | total p90 (s) | length med (rad) "
-              "| jerk med (rad/s^3) |", "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| planner | denoise med (s) | stitch med (s) | total med (s) | total p90 (s) | length med (rad) "
+        "| jerk med (rad/s^3) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for p in planners:
         rs = [r for r in valid if r.planner == p]
         good = [r for r in rs if r.success]
-        lines.append(f"| {p} | {_stat([r.time_denoise_s for r in rs], 50)} | {_stat([r.time_stitch_s for r in rs], 50)} "
-                     f"| {_stat([r.time_total_s for r in rs], 50)} | {_stat([r.time_total_s for r in rs], 90)} "
-                     f"| {_stat([r.path_length for r in good], 50)} | "
-                     + (f"{np.median([r.jerk for r in good]):.0f} |" if good else "- |"))
+        lines.append(
+            f"| {p} | {_stat([r.time_denoise_s for r in rs], 50)} | {_stat([r.time_stitch_s for r in rs], 50)} "
+            f"| {_stat([r.time_total_s for r in rs], 50)} | {_stat([r.time_total_s for r in rs], 90)} "
+            f"| {_stat([r.path_length for r in good], 50)} | "
+            + (f"{np.median([r.jerk for r in good]):.0f} |" if good else "- |")
+        )
     return "\n".join(lines)
 
 
@@ -409,7 +463,14 @@ def write_run(path, records: list[Record], options: dict) -> None:
 
 def run_options(options: Options) -> dict:
     """The options a resumed run must share with the records it continues (not seed, device)."""
-    return {"samples": options.samples, "scale": options.scale, "steps": options.steps, "rrt_time": options.rrt_time,
-            "stitch_time": options.stitch_time, "smooth": options.smooth,
-            "gaussian_samples": options.gaussian_samples, "gaussian_std": options.gaussian_std,
-            "checkpoints": {k: str(v) for k, v in sorted((options.checkpoints or {}).items())}}
+    return {
+        "samples": options.samples,
+        "scale": options.scale,
+        "steps": options.steps,
+        "rrt_time": options.rrt_time,
+        "stitch_time": options.stitch_time,
+        "smooth": options.smooth,
+        "gaussian_samples": options.gaussian_samples,
+        "gaussian_std": options.gaussian_std,
+        "checkpoints": {k: str(v) for k, v in sorted((options.checkpoints or {}).items())},
+    }

@@ -116,9 +116,7 @@ def fit(q: torch.Tensor, degree: int = DEGREE, pin_ends: bool = True) -> torch.T
     """
     horizon = q.shape[-1]
     if horizon < degree + 1:
-        raise ValueError(
-            f"fit needs at least degree + 1 = {degree + 1} waypoints, got horizon {horizon}"
-        )
+        raise ValueError(f"fit needs at least degree + 1 = {degree + 1} waypoints, got horizon {horizon}")
     if pin_ends and degree < 1:
         raise ValueError("pin_ends needs degree >= 1 (separate start and goal control points)")
     b = basis(degree, horizon, torch.float64, q.device)  # (c+1, H)

@@ -35,8 +35,9 @@ def _check(args: argparse.Namespace) -> int:
         if report.valid:
             counts[problem.set][0] += 1
         else:
-            invalid.extend(f"invalid {problem.set}/{problem.name} ({problem.scene.source}): {m}"
-                           for m in report.messages())
+            invalid.extend(
+                f"invalid {problem.set}/{problem.name} ({problem.scene.source}): {m}" for m in report.messages()
+            )
     for line in invalid:
         print(line)
     for name, (good, total) in counts.items():
@@ -51,9 +52,15 @@ def _datagen(args: argparse.Namespace) -> int:
     from .data.generate import GenConfig, run
 
     try:
-        config = GenConfig(tuple(f.strip() for f in args.families.split(",") if f.strip()), args.scenes,
-                           args.problems_per_scene, args.shard_size, args.seed, args.time_limit,
-                           args.finger_opening)
+        config = GenConfig(
+            tuple(f.strip() for f in args.families.split(",") if f.strip()),
+            args.scenes,
+            args.problems_per_scene,
+            args.shard_size,
+            args.seed,
+            args.time_limit,
+            args.finger_opening,
+        )
         t0 = time.perf_counter()
         summary = run(config, args.out, args.workers, args.ray_address, progress=not args.quiet)
     except ValueError as e:
@@ -62,15 +69,19 @@ def _datagen(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - t0
     accepted = summary.get("accepted", 0)
     tried = sum(summary.get(k, 0) for k in ("accepted", "plan_failed", "fit_collides", "jerk"))
-    print(f"{args.out}: {summary.get('shards', 0)}/{config.shards} shards, {summary.get('scenes', 0)} scenes, "
-          f"{accepted} accepted of {tried} problems")
+    print(
+        f"{args.out}: {summary.get('shards', 0)}/{config.shards} shards, {summary.get('scenes', 0)} scenes, "
+        f"{accepted} accepted of {tried} problems"
+    )
     for key in ("plan_failed", "fit_collides", "jerk", "scene_without_tasks"):
         print(f"  rejected {key}: {summary.get(key, 0)}")
     print(f"  repaired then accepted: {summary.get('repaired', 0)}")
     if "fit_error_max" in summary:
         print(f"  fit error (rad): max {summary['fit_error_max']:.4f}, p99 {summary['fit_error_p99']:.4f}")
-    print(f"  this run: {seconds:.0f} s; generation time over all shards {summary.get('seconds', 0):.0f} worker-s, "
-          f"{accepted / max(summary.get('seconds', 1e-9), 1e-9):.2f} accepted per worker-s")
+    print(
+        f"  this run: {seconds:.0f} s; generation time over all shards {summary.get('seconds', 0):.0f} worker-s, "
+        f"{accepted / max(summary.get('seconds', 1e-9), 1e-9):.2f} accepted per worker-s"
+    )
     return EXIT_OK
 
 
@@ -81,16 +92,29 @@ def _testset(args: argparse.Namespace) -> int:
 
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
     unknown = [f for f in families if f not in FAMILIES + HARD_FAMILIES]
-    problem = (f"unknown family {', '.join(unknown)}; choose from {', '.join(FAMILIES + HARD_FAMILIES)}" if unknown
-               else "--per-family must be positive" if args.per_family <= 0
-               else "--time-limit must be positive" if args.time_limit <= 0
-               else f"unknown --planner {args.planner!r}; choose from {', '.join(OMPL_PLANNERS)}"
-               if args.planner not in OMPL_PLANNERS else None)
+    problem = (
+        f"unknown family {', '.join(unknown)}; choose from {', '.join(FAMILIES + HARD_FAMILIES)}"
+        if unknown
+        else "--per-family must be positive"
+        if args.per_family <= 0
+        else "--time-limit must be positive"
+        if args.time_limit <= 0
+        else f"unknown --planner {args.planner!r}; choose from {', '.join(OMPL_PLANNERS)}"
+        if args.planner not in OMPL_PLANNERS
+        else None
+    )
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return EXIT_USAGE
-    solvable = make_test_set(args.out, args.per_family, families, args.time_limit, progress=not args.quiet,
-                             planner=args.planner, solvable_only=args.solvable_only)
+    solvable = make_test_set(
+        args.out,
+        args.per_family,
+        families,
+        args.time_limit,
+        progress=not args.quiet,
+        planner=args.planner,
+        solvable_only=args.solvable_only,
+    )
     for family in families:
         print(f"{family}: {solvable.get(family, 0)}/{args.per_family} known solvable")
     return EXIT_OK
@@ -107,17 +131,28 @@ def _bench(args: argparse.Namespace) -> int:
         planners = [get_planner(n.strip()) for n in args.planners.split(",") if n.strip()]
         if not planners:
             raise ValueError("--planners names no planner")
-        for flag, value in (("--limit", args.limit), ("--samples", args.samples), ("--workers", args.workers),
-                            ("--steps", args.steps)):
+        for flag, value in (
+            ("--limit", args.limit),
+            ("--samples", args.samples),
+            ("--workers", args.workers),
+            ("--steps", args.steps),
+        ):
             if value is not None and value <= 0:
                 raise ValueError(f"{flag} must be positive, got {value}")
-        options = Options(samples=args.samples, seed=args.seed, rrt_time=args.rrt_time, device=args.device,
-                          checkpoints=checkpoint_paths(args.checkpoint, args.waypoint_checkpoint), steps=args.steps)
+        options = Options(
+            samples=args.samples,
+            seed=args.seed,
+            rrt_time=args.rrt_time,
+            device=args.device,
+            checkpoints=checkpoint_paths(args.checkpoint, args.waypoint_checkpoint),
+            steps=args.steps,
+        )
         for space in dict.fromkeys(p.space for p in planners if p.space):
             model = load_model(space, options)  # a missing or wrong checkpoint stops the run before it starts
             if args.steps is not None and args.steps > len(model.schedule.betas):
-                raise ValueError(f"--steps {args.steps}: more than the {space} model's "
-                                 f"{len(model.schedule.betas)} diffusion steps")
+                raise ValueError(
+                    f"--steps {args.steps}: more than the {space} model's {len(model.schedule.betas)} diffusion steps"
+                )
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -129,10 +164,10 @@ def _bench(args: argparse.Namespace) -> int:
             if out.exists():  # resume: keep its records, run only what they lack
                 records, previous = read_run(out)
                 if previous is not None and previous != settings:
-                    changed = ", ".join(f"{k}: {previous.get(k)} there, {v} here" for k, v in settings.items()
-                                        if previous.get(k) != v)
-                    print(f"error: {out}: written with other options ({changed}); use another --json",
-                          file=sys.stderr)
+                    changed = ", ".join(
+                        f"{k}: {previous.get(k)} there, {v} here" for k, v in settings.items() if previous.get(k) != v
+                    )
+                    print(f"error: {out}: written with other options ({changed}); use another --json", file=sys.stderr)
                     return EXIT_USAGE
             out.with_suffix(".tmp").write_text("")
             out.with_suffix(".tmp").unlink()
@@ -162,8 +197,15 @@ def _bench(args: argparse.Namespace) -> int:
 
     total = len(problems) * len(planners)
     todo = sum(len(t.planners) for t in tasks)
-    bar = tqdm(total=total, initial=total - todo, desc="bench", unit="plan", disable=args.quiet or None,
-               file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(
+        total=total,
+        initial=total - todo,
+        desc="bench",
+        unit="plan",
+        disable=args.quiet or None,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
     failures = 0
     try:
         for record in run_tasks(tasks, options, args.workers, args.ray_address):
@@ -188,18 +230,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gpd-viz", description="Guided Polynomial Diffusion motion planning")
     commands = parser.add_subparsers(dest="command", required=True, metavar="command")
     check = commands.add_parser(
-        "check", help="validate scene files or benchmark folders and judge their start and goal",
+        "check",
+        help="validate scene files or benchmark folders and judge their start and goal",
         description="Load scene .json files, MoveIt (MotionBenchMaker) folders or robometrics .yaml files, "
-                    "validate them, and count the problems whose start and goal are valid under the exact "
-                    "pybullet checker. The last line is 'valid: N/M'.")
+        "validate them, and count the problems whose start and goal are valid under the exact "
+        "pybullet checker. The last line is 'valid: N/M'.",
+    )
     check.add_argument("paths", nargs="+", metavar="PATH", help="scene file, problem file or folder")
     check.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     check.set_defaults(run=_check)
 
     gen = commands.add_parser(
-        "datagen", help="generate expert trajectories for training (sharded, resumable, parallel)",
+        "datagen",
+        help="generate expert trajectories for training (sharded, resumable, parallel)",
         description="MπNets-style scenes, OMPL expert paths fitted to 8 control points and judged by the exact "
-                    "checker, written as shards to --out. Re-running the same command resumes.")
+        "checker, written as shards to --out. Re-running the same command resumes.",
+    )
     gen.add_argument("--out", required=True, help="output folder")
     gen.add_argument("--scenes", type=int, default=5000)
     gen.add_argument("--problems-per-scene", type=int, default=12)
@@ -209,38 +255,58 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--time-limit", type=float, default=1.0, help="OMPL seconds per problem")
     gen.add_argument("--finger-opening", type=float, default=0.04)
     gen.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes")
-    gen.add_argument("--ray-address", default=None,
-                     help="run on a Ray cluster: an address, 'auto', or 'local' for a local one")
+    gen.add_argument(
+        "--ray-address", default=None, help="run on a Ray cluster: an address, 'auto', or 'local' for a local one"
+    )
     gen.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(run=_datagen)
 
     test = commands.add_parser(
-        "testset", help="write held-out test problems as scene files, per family (resumable)",
+        "testset",
+        help="write held-out test problems as scene files, per family (resumable)",
         description="Held-out problems as scene files, out/<family>/<family>_NNNN.json, each with meta.solvable "
-                    "and meta.solvable_by (planner and time). Files already there are kept, so re-running the same "
-                    "command resumes. Hard sets: --families tabletop_hard,cubby_hard,merged_cubby_hard,dresser_hard "
-                    "--time-limit 30 --solvable-only.")
+        "and meta.solvable_by (planner and time). Files already there are kept, so re-running the same "
+        "command resumes. Hard sets: --families tabletop_hard,cubby_hard,merged_cubby_hard,dresser_hard "
+        "--time-limit 30 --solvable-only.",
+    )
     test.add_argument("--out", default="scenes/heldout")
     test.add_argument("--per-family", type=int, default=100)
-    test.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser",
-                      help="plain: tabletop, cubby, merged_cubby, dresser; hard: the same with _hard")
+    test.add_argument(
+        "--families",
+        default="tabletop,cubby,merged_cubby,dresser",
+        help="plain: tabletop, cubby, merged_cubby, dresser; hard: the same with _hard",
+    )
     test.add_argument("--time-limit", type=float, default=5.0, help="planner seconds for the solvable flag")
-    test.add_argument("--planner", default="rrt-connect", help="OMPL planner for the solvable flag: rrt-connect, "
-                      "bit-star, rrt-star")
-    test.add_argument("--solvable-only", action="store_true",
-                      help="keep only problems proven solvable (an unproven one is replaced by the next seed)")
+    test.add_argument(
+        "--planner", default="rrt-connect", help="OMPL planner for the solvable flag: rrt-connect, bit-star, rrt-star"
+    )
+    test.add_argument(
+        "--solvable-only",
+        action="store_true",
+        help="keep only problems proven solvable (an unproven one is replaced by the next seed)",
+    )
     test.add_argument("-q", "--quiet", action="store_true")
     test.set_defaults(run=_testset)
 
     bench = commands.add_parser(
-        "bench", help="run planners on benchmark problems and print success, time, length and jerk",
+        "bench",
+        help="run planners on benchmark problems and print success, time, length and jerk",
         description="Every planner on every problem, each result judged by the exact checker (collision-free, "
-                    "within limits, goal reached: joints within 0.01 rad, or 1 cm and 15 degrees for pose goals). "
-                    "Prints one table per problem set.")
-    bench.add_argument("--problems", nargs="+", required=True, metavar="PATH",
-                       help="scene files, held-out folders, MotionBenchMaker folders, robometrics files")
-    bench.add_argument("--planners", default="gpd,gpds,rrt-connect",
-                       help="comma-separated: pd, gpd, gpd-7g, gpds, pds, gs, waypoint, rrt-connect")
+        "within limits, goal reached: joints within 0.01 rad, or 1 cm and 15 degrees for pose goals). "
+        "Prints one table per problem set.",
+    )
+    bench.add_argument(
+        "--problems",
+        nargs="+",
+        required=True,
+        metavar="PATH",
+        help="scene files, held-out folders, MotionBenchMaker folders, robometrics files",
+    )
+    bench.add_argument(
+        "--planners",
+        default="gpd,gpds,rrt-connect",
+        help="comma-separated: pd, gpd, gpd-7g, gpds, pds, gs, waypoint, rrt-connect",
+    )
     bench.add_argument("--limit", type=int, default=None, help="at most N problems per problem set")
     bench.add_argument("--seed", type=int, default=0, help="problem k of each set is planned with seed S + k")
     bench.add_argument("--samples", type=int, default=32, help="samples per guide")
@@ -248,15 +314,25 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--checkpoint", default=None, help="polynomial checkpoint (default: the shipped one)")
     bench.add_argument("--waypoint-checkpoint", default=None, help="waypoint checkpoint (default: the shipped one)")
     bench.add_argument("--device", default="cpu")
-    bench.add_argument("--steps", type=int, default=None,
-                       help="diffusion steps, the model's schedule respaced (default: the model's T)")
-    bench.add_argument("--json", default=None, metavar="OUT",
-                       help='write {"options": ..., "records": [...]} here after every plan; if OUT exists, '
-                            "the run resumes: (problem, planner, seed) already recorded are skipped")
+    bench.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="diffusion steps, the model's schedule respaced (default: the model's T)",
+    )
+    bench.add_argument(
+        "--json",
+        default=None,
+        metavar="OUT",
+        help='write {"options": ..., "records": [...]} here after every plan; if OUT exists, '
+        "the run resumes: (problem, planner, seed) already recorded are skipped",
+    )
     bench.add_argument("--workers", type=int, default=1, help="local processes, one thread each, one problem per task")
-    bench.add_argument("--ray-address", default=None,
-                       help="run on a Ray cluster: an address, 'auto', or 'local' for a local one (pip install "
-                            "'gpd_viz[ray]')")
+    bench.add_argument(
+        "--ray-address",
+        default=None,
+        help="run on a Ray cluster: an address, 'auto', or 'local' for a local one (pip install 'gpd_viz[ray]')",
+    )
     bench.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     bench.set_defaults(run=_bench)
 

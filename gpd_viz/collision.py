@@ -94,7 +94,8 @@ def scene_shapes(scene: Scene, dtype: torch.dtype = torch.float32, device=None) 
         boxes=[(o.position, o.quaternion_xyzw, o.size) for o in boxes],
         cylinders=[(o.position, o.quaternion_xyzw, o.radius, o.height) for o in cylinders],
         spheres=[(o.position, o.radius) for o in spheres],
-        dtype=dtype, device=device,
+        dtype=dtype,
+        device=device,
     )
     return shapes, [o.name for o in (*boxes, *cylinders, *spheres)]
 
@@ -139,8 +140,9 @@ class ExactChecker:
         self._upper = self.robot.upper.double().cpu().numpy()
         self.client = pb.connect(pb.DIRECT)
         c = self.client
-        self.body = pb.loadURDF(str(self.robot.urdf), useFixedBase=True, flags=pb.URDF_USE_SELF_COLLISION,
-                                physicsClientId=c)
+        self.body = pb.loadURDF(
+            str(self.robot.urdf), useFixedBase=True, flags=pb.URDF_USE_SELF_COLLISION, physicsClientId=c
+        )
         self._link_names = {-1: pb.getBodyInfo(self.body, physicsClientId=c)[0].decode()}
         parents, joints = {}, {}
         for j in range(pb.getNumJoints(self.body, physicsClientId=c)):
@@ -166,7 +168,9 @@ class ExactChecker:
     def _disable_adjacent(self, parents: dict[int, int]) -> None:
         """Links joined to each other (ignoring links without geometry) always touch: skip them."""
         pb, c = self._pb, self.client
-        has_geometry = {link for link in self._link_names if pb.getCollisionShapeData(self.body, link, physicsClientId=c)}
+        has_geometry = {
+            link for link in self._link_names if pb.getCollisionShapeData(self.body, link, physicsClientId=c)
+        }
 
         def geometric_parent(link: int) -> int | None:
             link = parents.get(link, None) if link >= 0 else None
@@ -205,8 +209,9 @@ class ExactChecker:
             shape = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=o.radius, height=o.height, physicsClientId=c)
         else:
             shape = pb.createCollisionShape(pb.GEOM_SPHERE, radius=o.radius, physicsClientId=c)
-        return pb.createMultiBody(0, shape, basePosition=o.position, baseOrientation=o.quaternion_xyzw,
-                                  physicsClientId=c)
+        return pb.createMultiBody(
+            0, shape, basePosition=o.position, baseOrientation=o.quaternion_xyzw, physicsClientId=c
+        )
 
     def close(self) -> None:
         if self.client is not None:
@@ -233,8 +238,7 @@ class ExactChecker:
             return "joint values are not finite"
         for i in range(7):
             if q[i] < self._lower[i] - LIMIT_TOL or q[i] > self._upper[i] + LIMIT_TOL:
-                return (f"joint limit: {ARM_JOINTS[i]} = {q[i]:.4f} outside "
-                        f"[{self._lower[i]:.4f}, {self._upper[i]:.4f}]")
+                return f"joint limit: {ARM_JOINTS[i]} = {q[i]:.4f} outside [{self._lower[i]:.4f}, {self._upper[i]:.4f}]"
         return None
 
     def collision(self, q) -> str | None:
@@ -245,9 +249,11 @@ class ExactChecker:
         for held in self._held:
             # the link's URDF frame, not its inertial frame: fields 4 and 5 of getLinkState
             _, _, _, _, link_position, link_orientation = pb.getLinkState(
-                body, held.link, computeForwardKinematics=True, physicsClientId=c)
-            position, orientation = pb.multiplyTransforms(link_position, link_orientation, held.position,
-                                                          held.quaternion_xyzw)
+                body, held.link, computeForwardKinematics=True, physicsClientId=c
+            )
+            position, orientation = pb.multiplyTransforms(
+                link_position, link_orientation, held.position, held.quaternion_xyzw
+            )
             pb.resetBasePositionAndOrientation(held.body, position, orientation, physicsClientId=c)
         pb.performCollisionDetection(physicsClientId=c)
         held_names = {h.body: h.name for h in self._held}
@@ -258,16 +264,23 @@ class ExactChecker:
             depth_mm = -contact.distance * 1000
             if a in held_names or b in held_names:
                 held, other, other_link = (a, b, link_b) if a in held_names else (b, a, link_a)
-                what = (f"obstacle '{self._obstacles[other]}'" if other in self._obstacles else
-                        self._link_names[other_link] if other == body else f"held object '{held_names[other]}'")
+                what = (
+                    f"obstacle '{self._obstacles[other]}'"
+                    if other in self._obstacles
+                    else self._link_names[other_link]
+                    if other == body
+                    else f"held object '{held_names[other]}'"
+                )
                 return f"held object '{held_names[held]}' collides with {what} ({depth_mm:.1f} mm deep)"
             if a == body and b == body:
                 names = sorted((self._link_names[link_a], self._link_names[link_b]))
                 return f"self-collision: {names[0]} with {names[1]} ({depth_mm:.1f} mm deep)"
             if a == body or b == body:
                 link, other = (link_a, b) if a == body else (link_b, a)
-                return (f"{self._link_names[link]} collides with obstacle '{self._obstacles[other]}' "
-                        f"({depth_mm:.1f} mm deep)")
+                return (
+                    f"{self._link_names[link]} collides with obstacle '{self._obstacles[other]}' "
+                    f"({depth_mm:.1f} mm deep)"
+                )
         return None
 
     def config_problem(self, q) -> str | None:
@@ -389,8 +402,10 @@ def compare_with_exact(scene: Scene, robot: Robot, q: torch.Tensor) -> dict[str,
     ``sphere_self`` and ``exact_self`` of shape (K,)."""
     spheres = SphereChecker(scene, robot)
     with torch.no_grad():
-        out = {"sphere_obstacle": (spheres.obstacle_distance(q) < 0).flatten(-2).any(-1).cpu().numpy(),
-               "sphere_self": (spheres.self_distance(q) < 0).any(-1).cpu().numpy()}
+        out = {
+            "sphere_obstacle": (spheres.obstacle_distance(q) < 0).flatten(-2).any(-1).cpu().numpy(),
+            "sphere_self": (spheres.self_distance(q) < 0).any(-1).cpu().numpy(),
+        }
     with ExactChecker(scene, robot) as exact:
         reasons = [exact.collision(row) or "" for row in q.double().cpu().numpy()]
     out["exact_obstacle"] = np.array(["obstacle" in r for r in reasons])
@@ -424,8 +439,9 @@ def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 @functools.lru_cache(maxsize=8)
-def _self_pairs_cpu(urdf: str, finger_opening: float, dtype: torch.dtype, attached: tuple
-                    ) -> tuple[torch.Tensor, torch.Tensor]:
+def _self_pairs_cpu(
+    urdf: str, finger_opening: float, dtype: torch.dtype, attached: tuple
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The pairs of :func:`self_collision_pairs`, computed once per robot set-up (every
     SphereChecker, one per scene, would otherwise redo the estimate on ``SELF_PAIR_SAMPLES`` configurations).
     A held object's spheres rank with the link holding it."""

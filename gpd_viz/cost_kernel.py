@@ -105,8 +105,8 @@ def _build(checker) -> KernelModel:
     b, c, s = shapes.box_center.shape[0], shapes.cyl_center.shape[0], shapes.sphere_center.shape[0]
     size = torch.zeros(b + c + s, 3, dtype=torch.float64)
     size[:b] = shapes.box_half_size.double().cpu()
-    size[b:b + c, 0], size[b:b + c, 1] = shapes.cyl_radius.double().cpu(), shapes.cyl_half_height.double().cpu()
-    size[b + c:, 0] = shapes.sphere_radius.double().cpu()
+    size[b : b + c, 0], size[b : b + c, 1] = shapes.cyl_radius.double().cpu(), shapes.cyl_half_height.double().cpu()
+    size[b + c :, 0] = shapes.sphere_radius.double().cpu()
     rotation = torch.cat([shapes.box_rotation.double().cpu(), shapes.cyl_rotation.double().cpu(), eye.expand(s, 3, 3)])
     a, pb, counts, starts, order = checker._link_pairs
     i, j = checker.self_pairs
@@ -134,8 +134,15 @@ def _build(checker) -> KernelModel:
         lower=_numpy(robot.lower),
         upper=_numpy(robot.upper),
         obstacle_kind=np.array([BOX] * b + [CYLINDER] * c + [SPHERE] * s, dtype=np.int64),
-        obstacle_center=_numpy(torch.cat([shapes.box_center.double().cpu(), shapes.cyl_center.double().cpu(),
-                                          shapes.sphere_center.double().cpu()])),
+        obstacle_center=_numpy(
+            torch.cat(
+                [
+                    shapes.box_center.double().cpu(),
+                    shapes.cyl_center.double().cpu(),
+                    shapes.sphere_center.double().cpu(),
+                ]
+            )
+        ),
         obstacle_rotation=np.ascontiguousarray(rotation.numpy()),
         obstacle_size=np.ascontiguousarray(size.numpy()),
         pair_i=_numpy(i[order], np.int64),
@@ -165,15 +172,24 @@ def set_threads(count: int) -> None:
 
 def _guide_arrays(guides) -> tuple[np.ndarray, ...]:
     """Per-guide kind, clearance, limit weight and self weight, each (G,)."""
-    return (np.array([_KIND_CODES[g.kind] for g in guides], dtype=np.int64),
-            np.array([g.clearance for g in guides], dtype=np.float64),
-            np.array([g.limit_weight for g in guides], dtype=np.float64),
-            np.array([g.self_weight for g in guides], dtype=np.float64))
+    return (
+        np.array([_KIND_CODES[g.kind] for g in guides], dtype=np.int64),
+        np.array([g.clearance for g in guides], dtype=np.float64),
+        np.array([g.limit_weight for g in guides], dtype=np.float64),
+        np.array([g.self_weight for g in guides], dtype=np.float64),
+    )
 
 
-def run(checker, guides, q: torch.Tensor, with_grad: bool, self_clearance: float, self_stride: int,
-        limit_margin: float, broad_slack: float
-        ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
+def run(
+    checker,
+    guides,
+    q: torch.Tensor,
+    with_grad: bool,
+    self_clearance: float,
+    self_stride: int,
+    limit_margin: float,
+    broad_slack: float,
+) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
     """Terms (G, N) ``collision``, ``limits``, ``self``, ``total``; colliding (G, N) bool; and, with
     ``with_grad``, d total / d q (G, N, H, 7), for trajectories q (G, N, H, 7) on the CPU."""
     g, n, h, _ = q.shape
@@ -182,8 +198,14 @@ def run(checker, guides, q: torch.Tensor, with_grad: bool, self_clearance: float
     colliding = np.zeros(g * n, dtype=np.bool_)
     grad = np.zeros((g * n, h, 7) if with_grad else (0, h, 7))
     threads = min(_threads, g * n)
-    settings = (with_grad, float(checker.margin), float(self_clearance), int(self_stride), float(limit_margin),
-                float(broad_slack))
+    settings = (
+        with_grad,
+        float(checker.margin),
+        float(self_clearance),
+        int(self_stride),
+        float(limit_margin),
+        float(broad_slack),
+    )
     args = (qq, n, _guide_arrays(guides), settings, _model_arrays(checker), (costs, colliding, grad))
     if threads == 1:
         _trajectories(0, g * n, *args)
@@ -254,17 +276,17 @@ def _cylinder_gradient(p0, p1, p2, radial, side, cap, top, norm):
 def _frame(o, centers, rotations):
     """Obstacle o's centre and rotation as tuples: values that a loop over points keeps in registers."""
     r = rotations[o]
-    return ((centers[o, 0], centers[o, 1], centers[o, 2]),
-            (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2]))
+    return (
+        (centers[o, 0], centers[o, 1], centers[o, 2]),
+        (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2]),
+    )
 
 
 @numba.njit(cache=True, inline="always")
 def _local(center, r, x, y, z):
     """Local coordinates R^T (x - c) of world point (x, y, z); r is R row by row."""
     dx, dy, dz = x - center[0], y - center[1], z - center[2]
-    return (r[0] * dx + r[3] * dy + r[6] * dz,
-            r[1] * dx + r[4] * dy + r[7] * dz,
-            r[2] * dx + r[5] * dy + r[8] * dz)
+    return (r[0] * dx + r[3] * dy + r[6] * dz, r[1] * dx + r[4] * dy + r[7] * dz, r[2] * dx + r[5] * dy + r[8] * dz)
 
 
 @numba.njit(cache=True, inline="always")
@@ -289,8 +311,7 @@ def _sdf(o, kinds, centers, rotations, sizes, x, y, z, gradient):
             inv = 1.0 / max(norm, _FLOOR)
             g0, g1, g2 = p0 * inv, p1 * inv, p2 * inv
     # back to the world frame: R g
-    return (d, r[0] * g0 + r[1] * g1 + r[2] * g2, r[3] * g0 + r[4] * g1 + r[5] * g2,
-            r[6] * g0 + r[7] * g1 + r[8] * g2)
+    return (d, r[0] * g0 + r[1] * g1 + r[2] * g2, r[3] * g0 + r[4] * g1 + r[5] * g2, r[6] * g0 + r[7] * g1 + r[8] * g2)
 
 
 @numba.njit(cache=True)
@@ -314,13 +335,18 @@ def _forward(q, parent, joint, rotation, position, basis_t, cos, sin, tmp, frame
             continue
         for i in range(3):
             for h in range(h_count):
-                frame_p[f, i, h] = frame_p[pf, i, h] + (frame_r[pf, i, 0, h] * position[f, 0]
-                                                        + frame_r[pf, i, 1, h] * position[f, 1]
-                                                        + frame_r[pf, i, 2, h] * position[f, 2])
+                frame_p[f, i, h] = frame_p[pf, i, h] + (
+                    frame_r[pf, i, 0, h] * position[f, 0]
+                    + frame_r[pf, i, 1, h] * position[f, 1]
+                    + frame_r[pf, i, 2, h] * position[f, 2]
+                )
             for k in range(3):
                 for h in range(h_count):
-                    tmp[i, k, h] = (frame_r[pf, i, 0, h] * rotation[f, 0, k] + frame_r[pf, i, 1, h] * rotation[f, 1, k]
-                                    + frame_r[pf, i, 2, h] * rotation[f, 2, k])
+                    tmp[i, k, h] = (
+                        frame_r[pf, i, 0, h] * rotation[f, 0, k]
+                        + frame_r[pf, i, 1, h] * rotation[f, 1, k]
+                        + frame_r[pf, i, 2, h] * rotation[f, 2, k]
+                    )
         j = joint[f]
         if j < 0:
             frame_r[f] = tmp
@@ -333,8 +359,11 @@ def _forward(q, parent, joint, rotation, position, basis_t, cos, sin, tmp, frame
         for i in range(3):
             for k in range(3):
                 for h in range(h_count):
-                    frame_r[f, i, k, h] = (tmp[i, 0, h] * basis_t[f, 0, k] + tmp[i, 1, h] * basis_t[f, 1, k]
-                                           + tmp[i, 2, h] * basis_t[f, 2, k])
+                    frame_r[f, i, k, h] = (
+                        tmp[i, 0, h] * basis_t[f, 0, k]
+                        + tmp[i, 1, h] * basis_t[f, 1, k]
+                        + tmp[i, 2, h] * basis_t[f, 2, k]
+                    )
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -373,10 +402,35 @@ def _trajectories(first, last, q, n, guides, settings, model, out):
     arrays of :class:`KernelModel`, in field order."""
     kinds, clearances, limit_weights, self_weights = guides
     with_grad, margin, self_clearance, self_stride, limit_margin, slack = settings
-    (parent, joint, rotation, position, basis_t, axis, sphere_frame, sphere_local, sphere_radius, anchors,
-     sphere_reach, anchor_bound, anchor_reach, group_start, group_spheres, lower, upper, obstacle_kind,
-     obstacle_center, obstacle_rotation, obstacle_size, pair_i, pair_j, link_pair_a, link_pair_b,
-     link_pair_start, link_pair_count) = model
+    (
+        parent,
+        joint,
+        rotation,
+        position,
+        basis_t,
+        axis,
+        sphere_frame,
+        sphere_local,
+        sphere_radius,
+        anchors,
+        sphere_reach,
+        anchor_bound,
+        anchor_reach,
+        group_start,
+        group_spheres,
+        lower,
+        upper,
+        obstacle_kind,
+        obstacle_center,
+        obstacle_rotation,
+        obstacle_size,
+        pair_i,
+        pair_j,
+        link_pair_a,
+        link_pair_b,
+        link_pair_start,
+        link_pair_count,
+    ) = model
     costs, colliding, grad = out
     h_count = q.shape[1]
     f_count, s_count, a_count = parent.shape[0], sphere_frame.shape[0], anchors.shape[0]
@@ -405,15 +459,26 @@ def _trajectories(first, last, q, n, guides, settings, model, out):
             f = sphere_frame[s]
             for i in range(3):
                 for h in range(h_count):
-                    centers[s, i, h] = frame_p[f, i, h] + (frame_r[f, i, 0, h] * sphere_local[s, 0]
-                                                           + frame_r[f, i, 1, h] * sphere_local[s, 1]
-                                                           + frame_r[f, i, 2, h] * sphere_local[s, 2])
+                    centers[s, i, h] = frame_p[f, i, h] + (
+                        frame_r[f, i, 0, h] * sphere_local[s, 0]
+                        + frame_r[f, i, 1, h] * sphere_local[s, 1]
+                        + frame_r[f, i, 2, h] * sphere_local[s, 2]
+                    )
         for a in range(a_count):
             anchor = centers[anchors[a]]
             nearest[a, :] = np.inf
             for o in range(o_count):
-                _distances(o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, anchor[0], anchor[1],
-                           anchor[2], anchor_d[a, o])
+                _distances(
+                    o,
+                    obstacle_kind,
+                    obstacle_center,
+                    obstacle_rotation,
+                    obstacle_size,
+                    anchor[0],
+                    anchor[1],
+                    anchor[2],
+                    anchor_d[a, o],
+                )
                 for h in range(h_count):
                     nearest[a, h] = min(nearest[a, h], anchor_d[a, o, h])
             for h in range(h_count):
@@ -423,8 +488,17 @@ def _trajectories(first, last, q, n, guides, settings, model, out):
                     for h in range(h_count - 1):
                         mid[i, h] = (anchor[i, h] + anchor[i, h + 1]) / 2
                 for o in range(o_count):
-                    _distances(o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, mid[0], mid[1],
-                               mid[2], anchor_mid[a, o])
+                    _distances(
+                        o,
+                        obstacle_kind,
+                        obstacle_center,
+                        obstacle_rotation,
+                        obstacle_size,
+                        mid[0],
+                        mid[1],
+                        mid[2],
+                        anchor_mid[a, o],
+                    )
         collision, hit = 0.0, False
         # 2. sphere-obstacle terms at the waypoints: the flag, and the intersection volume
         for h in range(h_count):
@@ -447,16 +521,16 @@ def _trajectories(first, last, q, n, guides, settings, model, out):
                         point = not swept and bound < clearance
                         if not (flag or point):
                             continue
-                        d = _sdf(o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, x, y, z,
-                                 False)[0]
+                        d = _sdf(o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, x, y, z, False)[0]
                         if flag and d - r < margin:
                             hit = True
                         depth = clearance - (d - r)
                         if point and depth > 0.0:
                             collision += depth * depth
                             if with_grad:
-                                _, gx, gy, gz = _sdf(o, obstacle_kind, obstacle_center, obstacle_rotation,
-                                                     obstacle_size, x, y, z, True)
+                                _, gx, gy, gz = _sdf(
+                                    o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, x, y, z, True
+                                )
                                 _add(g_c, h, s, -2.0 * depth, gx, gy, gz)
                                 touched[h] = True
         # 3. swept volume: the ball around each segment's midpoint holding the swept sphere
@@ -492,15 +566,17 @@ def _trajectories(first, last, q, n, guides, settings, model, out):
                         if anchor_mid[a, o, h] - reach - r - half >= clearance:
                             continue
                         mx, my, mz = x + ex / 2, y + ey / 2, z + ez / 2
-                        d = _sdf(o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, mx, my, mz,
-                                 False)[0]
+                        d = _sdf(
+                            o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, mx, my, mz, False
+                        )[0]
                         depth = clearance - (d - r - half)
                         if depth <= 0.0:
                             continue
                         collision += depth * depth
                         if with_grad:  # d depth / d c_h = -grad d / 2 - u / 2, d / d c_h+1 = -grad d / 2 + u / 2
-                            _, gx, gy, gz = _sdf(o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size,
-                                                 mx, my, mz, True)
+                            _, gx, gy, gz = _sdf(
+                                o, obstacle_kind, obstacle_center, obstacle_rotation, obstacle_size, mx, my, mz, True
+                            )
                             k = 2.0 * depth
                             inv = 0.5 / length if length > 0.0 else 0.0
                             _add(g_c, h, s, k, -gx / 2 - ex * inv, -gy / 2 - ey * inv, -gz / 2 - ez * inv)
@@ -572,9 +648,11 @@ def _trajectories(first, last, q, n, guides, settings, model, out):
                 zz = frame_r[f, 2, 0, h] * ax + frame_r[f, 2, 1, h] * ay + frame_r[f, 2, 2, h] * az
                 px, py, pz = frame_p[f, 0, h], frame_p[f, 1, h], frame_p[f, 2, h]
                 fx, fy, fz = force[f, 0], force[f, 1], force[f, 2]
-                grad[m, h, j] += (zx * (torque[f, 0] - (py * fz - pz * fy))
-                                  + zy * (torque[f, 1] - (pz * fx - px * fz))
-                                  + zz * (torque[f, 2] - (px * fy - py * fx)))
+                grad[m, h, j] += (
+                    zx * (torque[f, 0] - (py * fz - pz * fy))
+                    + zy * (torque[f, 1] - (pz * fx - px * fz))
+                    + zz * (torque[f, 2] - (px * fy - py * fx))
+                )
         costs[m, 0] = collision
         costs[m, 1] = limits
         costs[m, 2] = self_cost

@@ -113,29 +113,29 @@ def guide_costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tens
     return _costs(checker, guides, q, with_collisions=False)[0]
 
 
-def guide_costs_and_collisions(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor
-                               ) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+def guide_costs_and_collisions(
+    checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor
+) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
     """:func:`guide_costs` and, from the same forward kinematics, which trajectories collide: (G, N) bool,
     ``checker.in_collision(q, self_collision=False).any(-1)`` (no gradient)."""
     return _costs(checker, guides, q, with_collisions=True)
 
 
-def guide_costs_and_gradient(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor,
-                             with_grad: bool = True
-                             ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
+def guide_costs_and_gradient(
+    checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, with_grad: bool = True
+) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
     """The terms of :func:`guide_costs_and_collisions`, the colliding flags (G, N) and, with ``with_grad``,
     the gradient of each trajectory's total cost with respect to its waypoints, d total / d q (G, N, H, 7).
     Nothing is differentiable: the gradient is computed, not recorded."""
     _check_shape(guides, q)
     if q.device.type == "cpu":
-        return cost_kernel.run(checker, guides, q, with_grad, SELF_CLEARANCE, SELF_STRIDE, LIMIT_MARGIN,
-                               BROAD_SLACK)
+        return cost_kernel.run(checker, guides, q, with_grad, SELF_CLEARANCE, SELF_STRIDE, LIMIT_MARGIN, BROAD_SLACK)
     return reference_costs_and_gradient(checker, guides, q, with_grad)
 
 
-def reference_costs_and_gradient(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor,
-                                 with_grad: bool = True
-                                 ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
+def reference_costs_and_gradient(
+    checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, with_grad: bool = True
+) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor | None]:
     """:func:`guide_costs_and_gradient` by the eager implementation and autograd, on any device."""
     q = q.detach().requires_grad_(with_grad)
     with torch.set_grad_enabled(with_grad):
@@ -147,8 +147,9 @@ def reference_costs_and_gradient(checker: SphereChecker, guides: tuple[Guide, ..
 def warm_up() -> None:
     """Compile the CPU kernel, or load it from Numba's disk cache: about 20 s the first time after an
     install, under 1 s afterwards. A server calls this at start-up so that the first run does not wait."""
-    scene = Scene("warm-up", (Box("box", (0.5, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0), (0.1, 0.1, 0.1)),), READY,
-                  JointGoal(READY))
+    scene = Scene(
+        "warm-up", (Box("box", (0.5, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0), (0.1, 0.1, 0.1)),), READY, JointGoal(READY)
+    )
     q = torch.tensor(READY).expand(1, 1, 2, 7)
     guide_costs_and_gradient(SphereChecker(scene, Robot()), PRESETS["1g"], q)
 
@@ -158,8 +159,9 @@ def _check_shape(guides: tuple[Guide, ...], q: torch.Tensor) -> None:
         raise ValueError(f"expected q of shape ({len(guides)}, N, H, 7) for {len(guides)} guides, got {tuple(q.shape)}")
 
 
-def _penetration(shapes, points: torch.Tensor, reach: torch.Tensor, clearance: torch.Tensor,
-                 candidates: torch.Tensor) -> torch.Tensor:
+def _penetration(
+    shapes, points: torch.Tensor, reach: torch.Tensor, clearance: torch.Tensor, candidates: torch.Tensor
+) -> torch.Tensor:
     """sum_{h, s, o} relu(clearance - (d_o(points) - reach))^2 per (guide, sample), evaluated only where
     ``candidates`` holds: the broad phase guarantees every other term is 0.
 
@@ -173,8 +175,9 @@ def _penetration(shapes, points: torch.Tensor, reach: torch.Tensor, clearance: t
     return points.new_zeros(shape[0] * shape[1]).index_add(0, index // per_sample, depth).view(shape[:2])
 
 
-def _costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, with_collisions: bool
-           ) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
+def _costs(
+    checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, with_collisions: bool
+) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
     _check_shape(guides, q)
     robot = checker.robot
     g, n = q.shape[:2]
@@ -191,8 +194,9 @@ def _costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, w
         bound = checker.distance_bound(centers)  # (G, N, H, S) <= d(x_hs)
         if inter:  # at the waypoints
             candidates = bound[inter] - radii < clearance[inter]
-            collision = collision.index_put((_index(inter, q),), _penetration(
-                checker.shapes, centers[inter], radii, clearance[inter], candidates))
+            collision = collision.index_put(
+                (_index(inter, q),), _penetration(checker.shapes, centers[inter], radii, clearance[inter], candidates)
+            )
         if sweep:  # around segment midpoints, radius grown by half the segment
             c = centers[sweep]
             mid = (c[:, :, 1:] + c[:, :, :-1]) / 2
@@ -200,8 +204,9 @@ def _costs(checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, w
             # d(mid) >= min(d(x_h), d(x_h+1)) - half: d is 1-Lipschitz and mid is half away from either end.
             ends = torch.minimum(bound[sweep][:, :, 1:], bound[sweep][:, :, :-1])
             candidates = ends - 2 * half - radii < clearance[sweep]
-            collision = collision.index_put((_index(sweep, q),), _penetration(
-                checker.shapes, mid, radii + half, clearance[sweep], candidates))
+            collision = collision.index_put(
+                (_index(sweep, q),), _penetration(checker.shapes, mid, radii + half, clearance[sweep], candidates)
+            )
         if with_collisions:
             colliding = checker.obstacle_hits(centers.detach(), bound).any(-1)
     elif with_collisions:

@@ -181,9 +181,7 @@ class Shapes:
             if counts[kind] is None:
                 counts[kind] = value.shape[0]
             elif value.shape[0] != counts[kind]:
-                raise ValueError(
-                    f"Shapes.{name} has {value.shape[0]} rows, other {kind}_* fields have {counts[kind]}"
-                )
+                raise ValueError(f"Shapes.{name} has {value.shape[0]} rows, other {kind}_* fields have {counts[kind]}")
 
     @classmethod
     def build(
@@ -263,17 +261,12 @@ def _parse_items(items: Sequence[tuple], kind: str, widths: tuple[int, ...]) -> 
         except (TypeError, ValueError) as error:
             raise ValueError(f"{kind}[{i}] is not a tuple of numbers: {error}") from None
         if [v.size for v in values] != list(widths):
-            raise ValueError(
-                f"{kind}[{i}] must have fields of sizes {widths}, got {tuple(v.size for v in values)}"
-            )
+            raise ValueError(f"{kind}[{i}] must have fields of sizes {widths}, got {tuple(v.size for v in values)}")
         if not all(np.isfinite(v).all() for v in values):
             raise ValueError(f"{kind}[{i}] has a non-finite value")
         for column, value in zip(columns, values):
             column.append(value)
-    return [
-        np.array(column, dtype=np.float64).reshape(len(column), width)
-        for column, width in zip(columns, widths)
-    ]
+    return [np.array(column, dtype=np.float64).reshape(len(column), width) for column, width in zip(columns, widths)]
 
 
 def _local_frames(shapes: Shapes) -> Tensor:
@@ -356,9 +349,7 @@ def _box(p: Tensor, half_size: Tensor, distance: Tensor, gradient: Tensor | None
     torch.copysign(u, p, out=gradient)
 
 
-def _cylinder(
-    p: Tensor, radius: Tensor, half_height: Tensor, distance: Tensor, gradient: Tensor | None
-) -> None:
+def _cylinder(p: Tensor, radius: Tensor, half_height: Tensor, distance: Tensor, gradient: Tensor | None) -> None:
     """Exact SDF of z-axis cylinders and its gradient: the box formula in ``(rho, |p_z|)``.
 
     With ``rho = ||p_xy||``, ``q = (rho - r, |p_z| - h)``, ``u = max(q, 0)``:
@@ -515,9 +506,7 @@ def _distance(shapes: Shapes, points: Tensor, radii: Tensor | None) -> Tensor:
             f"{shapes.box_center.dtype} on {shapes.box_center.device}"
         )
     if torch.is_grad_enabled() and any(getattr(shapes, f.name).requires_grad for f in fields(shapes)):
-        raise ValueError(
-            "signed distances have no gradients w.r.t. Shapes tensors; detach them or use torch.no_grad()"
-        )
+        raise ValueError("signed distances have no gradients w.r.t. Shapes tensors; detach them or use torch.no_grad()")
     if radii is not None:
         radii = radii.expand(points.shape[:-1]).reshape(-1)
     if torch.is_grad_enabled() and (points.requires_grad or (radii is not None and radii.requires_grad)):

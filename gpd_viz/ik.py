@@ -37,9 +37,16 @@ class IKOptions:
     rot_tol: float = 1e-2  # rad
 
 
-def solve(robot: Robot, position, quaternion_xyzw, seeds: torch.Tensor | None = None,
-          near: torch.Tensor | None = None, valid: Callable[[torch.Tensor], torch.Tensor] | None = None,
-          generator: torch.Generator | None = None, options: IKOptions = IKOptions()) -> torch.Tensor:
+def solve(
+    robot: Robot,
+    position,
+    quaternion_xyzw,
+    seeds: torch.Tensor | None = None,
+    near: torch.Tensor | None = None,
+    valid: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    generator: torch.Generator | None = None,
+    options: IKOptions = IKOptions(),
+) -> torch.Tensor:
     """One joint configuration (7,) reaching a pose, within limits.
 
     Among converged solutions, those for which ``valid(q (K, 7)) -> bool (K,)`` holds (e.g. collision-free)
@@ -49,21 +56,30 @@ def solve(robot: Robot, position, quaternion_xyzw, seeds: torch.Tensor | None = 
     found = solutions(robot, position, quaternion_xyzw, seeds, generator, options)
     link = options.link
     if found.shape[0] == 0:
-        raise IKError(f"no IK solution for {link} at position {list(map(float, position))} "
-                      f"within joint limits ({options.num_seeds} seeds)")
+        raise IKError(
+            f"no IK solution for {link} at position {list(map(float, position))} "
+            f"within joint limits ({options.num_seeds} seeds)"
+        )
     if valid is not None:
         ok = valid(found)
         if not bool(ok.any()):
-            raise IKError(f"{found.shape[0]} IK solutions for {link} reach the pose, but none is valid "
-                          "(all in collision)")
+            raise IKError(
+                f"{found.shape[0]} IK solutions for {link} reach the pose, but none is valid (all in collision)"
+            )
         found = found[ok]
     reference = near if near is not None else (seeds[0] if seeds is not None and len(seeds) else found[0])
     distance = (found - reference.to(found)).abs().sum(-1)
     return found[distance.argmin()]
 
 
-def solutions(robot: Robot, position, quaternion_xyzw, seeds: torch.Tensor | None = None,
-              generator: torch.Generator | None = None, options: IKOptions = IKOptions()) -> torch.Tensor:
+def solutions(
+    robot: Robot,
+    position,
+    quaternion_xyzw,
+    seeds: torch.Tensor | None = None,
+    generator: torch.Generator | None = None,
+    options: IKOptions = IKOptions(),
+) -> torch.Tensor:
     """All converged solutions (K, 7) for one pose, from the given and random seeds."""
     opts: dict[str, Any] = dict(dtype=robot.dtype, device=robot.device)
     position = torch.as_tensor(position, **opts)[None]
@@ -73,9 +89,14 @@ def solutions(robot: Robot, position, quaternion_xyzw, seeds: torch.Tensor | Non
     return q[0][done[0]]
 
 
-def solve_batch(robot: Robot, positions: torch.Tensor, quaternions_xyzw: torch.Tensor,
-                seeds: torch.Tensor | None = None, generator: torch.Generator | None = None,
-                options: IKOptions = IKOptions()) -> tuple[torch.Tensor, torch.Tensor]:
+def solve_batch(
+    robot: Robot,
+    positions: torch.Tensor,
+    quaternions_xyzw: torch.Tensor,
+    seeds: torch.Tensor | None = None,
+    generator: torch.Generator | None = None,
+    options: IKOptions = IKOptions(),
+) -> tuple[torch.Tensor, torch.Tensor]:
     """IK for M targets at once: positions (M, 3), quaternions (M, 4), optional seeds (M, G, 7).
 
     Returns q (M, K, 7) and converged (M, K), K = max(num_seeds, G).
@@ -92,8 +113,9 @@ def solve_batch(robot: Robot, positions: torch.Tensor, quaternions_xyzw: torch.T
     for _ in range(options.iterations):
         pose, jac = robot.jacobian(q, options.link)
         error = _pose_error(pose, target_p, target_r)  # (M K, 6)
-        step = (jac.transpose(-1, -2) @ torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping,
-                                                            error[..., None]))[..., 0]
+        step = (jac.transpose(-1, -2) @ torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping, error[..., None]))[
+            ..., 0
+        ]
         q = robot.clamp(q + step.clamp(-MAX_STEP, MAX_STEP))
     error = _pose_error(robot.link_pose(q, options.link), target_p, target_r)
     done = (error[:, :3].norm(dim=-1) < options.pos_tol) & (error[:, 3:].norm(dim=-1) < options.rot_tol)

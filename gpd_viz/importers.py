@@ -8,6 +8,7 @@ raises :class:`~gpd_viz.scene.SceneError` naming the file and field.
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,10 +61,12 @@ def _load_yaml(path: Path) -> Any:
 def _quat_mul_xyzw(a, b):
     ax, ay, az, aw = a
     bx, by, bz, bw = b
-    return (aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz)
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
 
 
 def _quat_rotate_xyzw(q, v):
@@ -220,7 +223,9 @@ def _robometrics_scene(r: _Reader, data: Any, path: str, name: str) -> Scene:
                 radius = r.number(r.get(o, "radius", opath), f"{opath}.radius", positive=True)
                 obstacles.append(Sphere(str(oname), position, radius, quaternion))  # type: ignore[arg-type]
             else:
-                raise r.fail(f"{path}.obstacles.{kind}", f"unknown obstacle kind {kind!r}; expected cuboid, cylinder, sphere")
+                raise r.fail(
+                    f"{path}.obstacles.{kind}", f"unknown obstacle kind {kind!r}; expected cuboid, cylinder, sphere"
+                )
     start = r.vector(r.get(data, "start", path), ARM_DOF, f"{path}.start")
     pose = r.get(data, "goal_pose", path)
     q_wxyz = r.vector(r.get(pose, "quaternion_wxyz", f"{path}.goal_pose"), 4, f"{path}.goal_pose.quaternion_wxyz")
@@ -249,7 +254,9 @@ def load_robometrics(path: str | Path) -> list[Problem]:
             raise r.fail(str(set_name), "must be a list of problems")
         for i, item in enumerate(items):
             name = f"{i:04d}"
-            problems.append(Problem(f"{path.stem}/{set_name}", name, _robometrics_scene(r, item, f"{set_name}[{i}]", name)))
+            problems.append(
+                Problem(f"{path.stem}/{set_name}", name, _robometrics_scene(r, item, f"{set_name}[{i}]", name))
+            )
     return problems
 
 
@@ -265,8 +272,13 @@ def _moveit_set(folder: Path, errors: list[SceneError] | None) -> list[Problem]:
         if not m:
             continue
         scene = request.with_name(f"scene{m.group(1)}{request.suffix}")
-        problems.extend(_collect(errors, lambda: [Problem(folder.name, m.group(1), _moveit_pair(scene, request, m.group(1)))]))
+        load = functools.partial(_moveit_problem, folder.name, m.group(1), scene, request)
+        problems.extend(_collect(errors, load))
     return problems
+
+
+def _moveit_problem(set_name: str, name: str, scene: Path, request: Path) -> list[Problem]:
+    return [Problem(set_name, name, _moveit_pair(scene, request, name))]
 
 
 def _moveit_pair(scene: Path, request: Path, name: str) -> Scene:
@@ -311,8 +323,10 @@ def load_problems(path: str | Path, errors: list[SceneError] | None = None) -> l
             return _collect(errors, lambda: _json_problem(path, path.parent.name or "scenes"))
         if _is_robometrics(path):
             return _collect(errors, lambda: load_robometrics(path))
-        return _collect(errors, lambda: _raise(
-            SceneError(str(path), "", "expected a scene .json, a robometrics .yaml, or a folder")))
+        return _collect(
+            errors,
+            lambda: _raise(SceneError(str(path), "", "expected a scene .json, a robometrics .yaml, or a folder")),
+        )
     entries = sorted(path.iterdir())
     if any(_REQUEST.match(e.name) for e in entries):
         return _moveit_set(path, errors)
@@ -327,8 +341,14 @@ def load_problems(path: str | Path, errors: list[SceneError] | None = None) -> l
         elif _is_robometrics(e):
             problems.extend(_collect(errors, lambda e=e: load_robometrics(e)))
     if not problems and (errors is None or len(errors) == errors_before):
-        return _collect(errors, lambda: _raise(SceneError(
-            str(path), "", "no problems found (no scene .json, MoveIt request/scene pairs or robometrics .yaml)")))
+        return _collect(
+            errors,
+            lambda: _raise(
+                SceneError(
+                    str(path), "", "no problems found (no scene .json, MoveIt request/scene pairs or robometrics .yaml)"
+                )
+            ),
+        )
     return problems
 
 

@@ -42,9 +42,17 @@ class PlanResult:
     failure: str | None = None
 
 
-def plan(checker: ExactChecker, start, goal, time_limit: float = 2.0, planner: str = "rrt-connect",
-         simplify: bool = True, seed: int | None = None, resolution: float = MAX_STEP,
-         simplify_limit: float = 0.5) -> PlanResult:
+def plan(
+    checker: ExactChecker,
+    start,
+    goal,
+    time_limit: float = 2.0,
+    planner: str = "rrt-connect",
+    simplify: bool = True,
+    seed: int | None = None,
+    resolution: float = MAX_STEP,
+    simplify_limit: float = 0.5,
+) -> PlanResult:
     """Plan from ``start`` to ``goal`` (7 joints each) within ``time_limit`` seconds.
 
     Motions are checked every ``resolution`` rad (Euclidean in joint space); a coarser
@@ -80,8 +88,11 @@ def plan(checker: ExactChecker, start, goal, time_limit: float = 2.0, planner: s
             s[i] = float(q[i])
         states.append(s)
     setup.setStartAndGoalStates(states[0], states[1])
-    setup.setPlanner({"rrt-connect": geometric.RRTConnect, "bit-star": geometric.BITstar,
-                      "rrt-star": geometric.RRTstar}[planner](info))
+    setup.setPlanner(
+        {"rrt-connect": geometric.RRTConnect, "bit-star": geometric.BITstar, "rrt-star": geometric.RRTstar}[planner](
+            info
+        )
+    )
     status = setup.solve(time_limit)
     if not setup.haveExactSolutionPath():
         return PlanResult(None, False, time.perf_counter() - t0, f"no path found in {time_limit:g} s ({status})")

@@ -77,8 +77,9 @@ def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], tuple[tuple[float, float]
         if arm_index >= 0:
             limits[joint.name] = tuple(float(v) for v in joint.limits)
         axis = tuple(float(a) for a in joint.axis) if kind != "fixed" else (0.0, 0.0, 1.0)
-        frames.append(_Frame(frame.name, parent, tuple(map(tuple, origin.tolist())), kind, axis,
-                             arm_index, kind == "prismatic"))
+        frames.append(
+            _Frame(frame.name, parent, tuple(map(tuple, origin.tolist())), kind, axis, arm_index, kind == "prismatic")
+        )
         index = len(frames) - 1
         for child in frame.children:
             visit(child, index)
@@ -117,8 +118,9 @@ def box_spheres(box: Box) -> tuple[list[list[float]], float]:
     return centers.tolist(), float((size / cells).norm() / 2)
 
 
-def _anchor_spheres(link: torch.Tensor, local: torch.Tensor, radii: torch.Tensor
-                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _anchor_spheres(
+    link: torch.Tensor, local: torch.Tensor, radii: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One anchor sphere per link, for broad phases: the one whose ball around it holding its link is smallest.
 
     A link is rigid, so each sphere's centre stays ``reach_s = |local_s - local_anchor|`` from its anchor's
@@ -140,9 +142,14 @@ class Robot:
     Joint batches are ``(..., 7)`` in ``panda_joint1..7`` order, radians.
     """
 
-    def __init__(self, urdf: str | Path | None = None, finger_opening: float = DEFAULT_FINGER_OPENING,
-                 device: torch.device | str | None = None, dtype: torch.dtype = torch.float32,
-                 attached: tuple[Attached, ...] = ()):
+    def __init__(
+        self,
+        urdf: str | Path | None = None,
+        finger_opening: float = DEFAULT_FINGER_OPENING,
+        device: torch.device | str | None = None,
+        dtype: torch.dtype = torch.float32,
+        attached: tuple[Attached, ...] = (),
+    ):
         self.urdf = Path(urdf) if urdf is not None else panda_urdf_path()
         self.finger_opening = float(finger_opening)
         self.attached = tuple(attached)
@@ -170,14 +177,17 @@ class Robot:
         self.sphere_local = torch.tensor(centers, **opts)  # (S, 3) in the link frame
         self.sphere_radii = torch.tensor(radii, **opts)  # (S,)
         # Spheres grouped by link: one (3, 3) x (3, k) product per link instead of a gather.
-        self._sphere_groups = [(i, self.sphere_local[self.sphere_link == i].T.contiguous())
-                               for i in dict.fromkeys(link_index)]
+        self._sphere_groups = [
+            (i, self.sphere_local[self.sphere_link == i].T.contiguous()) for i in dict.fromkeys(link_index)
+        ]
         # Broad phases bound a whole link by its anchor sphere: anchors (A,), sphere_group (S,), sphere_reach (S,).
         self.anchors, self.sphere_group, self.sphere_reach = _anchor_spheres(
-            self.sphere_link, self.sphere_local, self.sphere_radii)
+            self.sphere_link, self.sphere_local, self.sphere_radii
+        )
         # (A,): the radius of a ball around each anchor that holds every sphere of its link.
         self.anchor_bound = torch.zeros(len(self.anchors), **opts).scatter_reduce(
-            0, self.sphere_group, self.sphere_reach + self.sphere_radii, "amax")
+            0, self.sphere_group, self.sphere_reach + self.sphere_radii, "amax"
+        )
         self._steps = [self._frame_step(f, opts) for f in frames]
 
     def _frame_step(self, f: _Frame, opts: dict) -> tuple:
@@ -194,7 +204,9 @@ class Robot:
             pos = pos + rot @ (self.finger_opening * axis)
         basis_t = None
         if f.arm_index >= 0 and not torch.allclose(axis, torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)):
-            helper = torch.tensor([1.0, 0.0, 0.0] if abs(float(axis[0])) < 0.9 else [0.0, 1.0, 0.0], dtype=torch.float64)
+            helper = torch.tensor(
+                [1.0, 0.0, 0.0] if abs(float(axis[0])) < 0.9 else [0.0, 1.0, 0.0], dtype=torch.float64
+            )
             x = torch.linalg.cross(helper, axis)
             x = x / x.norm()
             basis = torch.stack([x, torch.linalg.cross(axis, x), axis], dim=1)
@@ -272,15 +284,18 @@ class Robot:
 
     def _box_frame(self, attached: Attached) -> torch.Tensor:
         local = torch.eye(4, dtype=self.dtype, device=self.device)
-        local[:3, :3] = quaternion_xyzw_to_matrix(torch.tensor(attached.box.quaternion_xyzw, dtype=self.dtype,
-                                                                device=self.device))
+        local[:3, :3] = quaternion_xyzw_to_matrix(
+            torch.tensor(attached.box.quaternion_xyzw, dtype=self.dtype, device=self.device)
+        )
         local[:3, 3] = torch.tensor(attached.box.position, dtype=self.dtype, device=self.device)
         return local
 
     def spheres(self, q: torch.Tensor) -> torch.Tensor:
         """World centres of the collision spheres: (..., 7) -> (..., S, 3); radii in ``sphere_radii``."""
         frames = self._forward(self._flat(q))
-        centers = torch.cat([frames[i][0] @ local + frames[i][1][..., None] for i, local in self._sphere_groups], dim=-1)
+        centers = torch.cat(
+            [frames[i][0] @ local + frames[i][1][..., None] for i, local in self._sphere_groups], dim=-1
+        )
         return centers.transpose(-1, -2).reshape(*q.shape[:-1], -1, 3)
 
     def jacobian(self, q: torch.Tensor, link: str = "panda_hand") -> tuple[torch.Tensor, torch.Tensor]:
@@ -301,14 +316,28 @@ class Robot:
 
     # ------------------------------------------------------------------ IK (gpd_viz.ik)
 
-    def ik(self, position, quaternion_xyzw, link: str = "panda_hand", seeds: torch.Tensor | None = None,
-           near: torch.Tensor | None = None, valid=None, generator: torch.Generator | None = None,
-           **options) -> torch.Tensor:
+    def ik(
+        self,
+        position,
+        quaternion_xyzw,
+        link: str = "panda_hand",
+        seeds: torch.Tensor | None = None,
+        near: torch.Tensor | None = None,
+        valid=None,
+        generator: torch.Generator | None = None,
+        **options,
+    ) -> torch.Tensor:
         """:func:`gpd_viz.ik.solve`; ``options`` are the other :class:`~gpd_viz.ik.IKOptions` fields."""
         return ik.solve(self, position, quaternion_xyzw, seeds, near, valid, generator, IKOptions(link, **options))
 
-    def ik_batch(self, positions: torch.Tensor, quaternions_xyzw: torch.Tensor, link: str = "panda_hand",
-                 seeds: torch.Tensor | None = None, generator: torch.Generator | None = None,
-                 **options) -> tuple[torch.Tensor, torch.Tensor]:
+    def ik_batch(
+        self,
+        positions: torch.Tensor,
+        quaternions_xyzw: torch.Tensor,
+        link: str = "panda_hand",
+        seeds: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        **options,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """:func:`gpd_viz.ik.solve_batch`; ``options`` are the other :class:`~gpd_viz.ik.IKOptions` fields."""
         return ik.solve_batch(self, positions, quaternions_xyzw, seeds, generator, IKOptions(link, **options))

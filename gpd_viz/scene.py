@@ -15,7 +15,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 FORMAT = "gpd_viz.scene/1"
 ARM_DOF = 7
@@ -62,7 +62,7 @@ class Sphere:
     quaternion_xyzw: Quat = (0.0, 0.0, 0.0, 1.0)  # kept only so every obstacle has a pose
 
 
-Obstacle = Union[Box, Cylinder, Sphere]
+Obstacle = Box | Cylinder | Sphere
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,7 @@ class PoseGoal:
     candidates: tuple[Joints, ...] = ()  # IK solutions offered by the problem, tried first
 
 
-Goal = Union[JointGoal, PoseGoal]
+Goal = JointGoal | PoseGoal
 
 
 @dataclass(frozen=True)
@@ -242,7 +242,7 @@ def _goal(r: _Reader, obj: Any, path: str) -> Goal:
             link=r.string(r.get(obj, "link", path, required=False, default=DEFAULT_GOAL_LINK), _join(path, "link")),
             candidates=tuple(_joints(r, c, f"{path}.candidates[{i}]") for i, c in enumerate(candidates)),
         )
-    raise r.fail(path, "must be {\"joints\": [7 numbers]} or {\"position\": [...], \"quaternion_xyzw\": [...]}")
+    raise r.fail(path, 'must be {"joints": [7 numbers]} or {"position": [...], "quaternion_xyzw": [...]}')
 
 
 def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None) -> Scene:
@@ -334,11 +334,22 @@ def load_scene(path: str | Path) -> Scene:
 
 def _obstacle_dict(o: Obstacle) -> dict:
     if isinstance(o, Box):
-        return {"type": "box", "name": o.name, "position": list(o.position),
-                "quaternion_xyzw": list(o.quaternion_xyzw), "size": list(o.size)}
+        return {
+            "type": "box",
+            "name": o.name,
+            "position": list(o.position),
+            "quaternion_xyzw": list(o.quaternion_xyzw),
+            "size": list(o.size),
+        }
     if isinstance(o, Cylinder):
-        return {"type": "cylinder", "name": o.name, "position": list(o.position),
-                "quaternion_xyzw": list(o.quaternion_xyzw), "radius": o.radius, "height": o.height}
+        return {
+            "type": "cylinder",
+            "name": o.name,
+            "position": list(o.position),
+            "quaternion_xyzw": list(o.quaternion_xyzw),
+            "radius": o.radius,
+            "height": o.height,
+        }
     return {"type": "sphere", "name": o.name, "position": list(o.position), "radius": o.radius}
 
 
@@ -347,8 +358,11 @@ def scene_to_dict(scene: Scene) -> dict:
     if isinstance(scene.goal, JointGoal):
         goal: dict = {"joints": list(scene.goal.joints)}
     else:
-        goal = {"position": list(scene.goal.position), "quaternion_xyzw": list(scene.goal.quaternion_xyzw),
-                "link": scene.goal.link}
+        goal = {
+            "position": list(scene.goal.position),
+            "quaternion_xyzw": list(scene.goal.quaternion_xyzw),
+            "link": scene.goal.link,
+        }
         if scene.goal.candidates:
             goal["candidates"] = [list(c) for c in scene.goal.candidates]
     robot: dict = {"finger_opening": scene.robot.finger_opening}
@@ -356,9 +370,14 @@ def scene_to_dict(scene: Scene) -> dict:
         robot["urdf"] = scene.robot.urdf
     if scene.robot.attached:
         robot["attached"] = [{**_obstacle_dict(a.box), "link": a.link} for a in scene.robot.attached]
-    out = {"format": FORMAT, "name": scene.name, "robot": robot,
-           "obstacles": [_obstacle_dict(o) for o in scene.obstacles],
-           "start": list(scene.start), "goal": goal}
+    out = {
+        "format": FORMAT,
+        "name": scene.name,
+        "robot": robot,
+        "obstacles": [_obstacle_dict(o) for o in scene.obstacles],
+        "start": list(scene.start),
+        "goal": goal,
+    }
     if scene.meta:
         out["meta"] = scene.meta
     return out

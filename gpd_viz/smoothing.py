@@ -58,8 +58,14 @@ def jerk(path: np.ndarray) -> float:
     return float(waypoint_jerk(resample(np.asarray(path, dtype=np.float64), JERK_WAYPOINTS)))
 
 
-def repair(alpha: torch.Tensor, spheres: SphereChecker, clearance: float = 0.02, steps: int = 40,
-           lr: float = 0.02, pull: float = 0.1) -> torch.Tensor:
+def repair(
+    alpha: torch.Tensor,
+    spheres: SphereChecker,
+    clearance: float = 0.02,
+    steps: int = 40,
+    lr: float = 0.02,
+    pull: float = 0.1,
+) -> torch.Tensor:
     """Push a fitted polynomial's control points (7, c + 1) out of collision, ends fixed.
 
     Minimises sum over waypoints and spheres of relu(clearance - d)^2 plus
@@ -81,8 +87,7 @@ def repair(alpha: torch.Tensor, spheres: SphereChecker, clearance: float = 0.02,
     return torch.cat([fitted[:, :1], interior.detach(), fitted[:, -1:]], dim=1)
 
 
-def fit_path(checker: ExactChecker, spheres: SphereChecker, path: np.ndarray,
-             degree: int = bernstein.DEGREE) -> Fit:
+def fit_path(checker: ExactChecker, spheres: SphereChecker, path: np.ndarray, degree: int = bernstein.DEGREE) -> Fit:
     """Fit ``path`` (K, 7) with a degree-``degree`` polynomial, repair it if it collides, judge it."""
     waypoints = resample(np.asarray(path, dtype=np.float64))
     alpha = bernstein.fit(torch.as_tensor(waypoints.T), degree)
@@ -95,8 +100,9 @@ def fit_path(checker: ExactChecker, spheres: SphereChecker, path: np.ndarray,
     return Fit(alpha.numpy(), decoded, checker.check_path(decoded).valid, True, fit_error)
 
 
-def smooth(checker: ExactChecker, spheres: SphereChecker, path: np.ndarray,
-           degrees: tuple[int, ...] = SMOOTHING_DEGREES) -> Fit | None:
+def smooth(
+    checker: ExactChecker, spheres: SphereChecker, path: np.ndarray, degrees: tuple[int, ...] = SMOOTHING_DEGREES
+) -> Fit | None:
     """The lowest-degree free polynomial near ``path`` (same start and goal), or None if none is free."""
     for degree in degrees:
         fit = fit_path(checker, spheres, path, degree)

@@ -18,6 +18,7 @@ segments) for the app and the recorder; :func:`stitch` consumes it.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,9 +101,17 @@ class StitchResult:
         return self.path
 
 
-def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, window: int = 3,
-                 local_time: float = 0.3, max_attempts: int = 4, seed: int = 0, time_limit: float = 5.0,
-                 spheres: SphereChecker | None = None):
+def stitch_steps(
+    checker: ExactChecker,
+    candidates: np.ndarray,
+    costs: np.ndarray,
+    window: int = 3,
+    local_time: float = 0.3,
+    max_attempts: int = 4,
+    seed: int = 0,
+    time_limit: float = 5.0,
+    spheres: SphereChecker | None = None,
+):
     """Yield WindowCheck, StitchAttempt and Segment records, then (with ``spheres``, on success with at
     least one stitch) one Smoothed record; return a StitchResult (StopIteration.value)."""
     t0 = time.perf_counter()
@@ -113,7 +122,7 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
 
     def segment_check(c: int, k: int) -> WindowCheck:
         if (c, k) not in verdicts:
-            v = checker.check_path(candidates[c, k:k + 2])
+            v = checker.check_path(candidates[c, k : k + 2])
             verdicts[(c, k)] = WindowCheck(c, k, v.valid, v.reason)
         return verdicts[(c, k)]
 
@@ -133,7 +142,7 @@ def stitch_steps(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarra
             k += 1
             continue
         if k > first:  # keep the free stretch rolled out so far
-            seg = Segment(SegmentKind.CANDIDATE, candidates[current, first:k + 1], current, first, k)
+            seg = Segment(SegmentKind.CANDIDATE, candidates[current, first : k + 1], current, first, k)
             result.segments.append(seg)
             yield seg
         position = candidates[current, k]
@@ -187,17 +196,23 @@ def _smoothed(checker: ExactChecker, spheres: SphereChecker, path: np.ndarray) -
     fit = smooth(checker, spheres, path)
     before, after = jerk(path), jerk(fit.waypoints) if fit else None
     keep = after is not None and after < before
-    return Smoothed(fit.waypoints if keep else None, fit.alpha.shape[-1] - 1 if keep else None, (before, after),
-                    time.perf_counter() - t0)
+    return Smoothed(
+        fit.waypoints if keep else None,
+        fit.alpha.shape[-1] - 1 if keep else None,
+        (before, after),
+        time.perf_counter() - t0,
+    )
 
 
-def run_to_end(records):
-    """Consume a record generator and return its return value (the result)."""
+def run_to_end(records: Generator, each: Callable[[object], None] | None = None):
+    """Consume a record generator, handing each record to ``each``; its return value (the result)."""
     while True:
         try:
-            next(records)
+            record = next(records)
         except StopIteration as done:
             return done.value
+        if each is not None:
+            each(record)
 
 
 def stitch(checker: ExactChecker, candidates: np.ndarray, costs: np.ndarray, **options) -> StitchResult:

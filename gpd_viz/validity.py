@@ -33,8 +33,11 @@ class ProblemReport:
         return self.start_problem is None and self.goal_problem is None
 
     def messages(self) -> list[str]:
-        return [f"{field}: {problem}" for field, problem in (("start", self.start_problem),
-                                                              ("goal", self.goal_problem)) if problem]
+        return [
+            f"{field}: {problem}"
+            for field, problem in (("start", self.start_problem), ("goal", self.goal_problem))
+            if problem
+        ]
 
 
 def resolve_goal(scene: Scene, checker: ExactChecker, seed: int = 0, num_seeds: int = 64) -> tuple[float, ...]:
@@ -50,12 +53,18 @@ def resolve_goal(scene: Scene, checker: ExactChecker, seed: int = 0, num_seeds: 
     seeds = torch.tensor([*goal.candidates, scene.start], dtype=robot.dtype, device=robot.device)
 
     def valid(q: torch.Tensor) -> torch.Tensor:
-        return torch.tensor([checker.config_problem(row) is None for row in q.double().cpu().numpy()],
-                            device=q.device)
+        return torch.tensor([checker.config_problem(row) is None for row in q.double().cpu().numpy()], device=q.device)
 
-    q = robot.ik(goal.position, goal.quaternion_xyzw, goal.link, seeds=seeds,
-                 num_seeds=max(num_seeds, len(seeds) + 16), near=start, valid=valid,
-                 generator=torch.Generator(device=robot.device).manual_seed(seed))
+    q = robot.ik(
+        goal.position,
+        goal.quaternion_xyzw,
+        goal.link,
+        seeds=seeds,
+        num_seeds=max(num_seeds, len(seeds) + 16),
+        near=start,
+        valid=valid,
+        generator=torch.Generator(device=robot.device).manual_seed(seed),
+    )
     return tuple(float(v) for v in q.double().cpu().numpy())
 
 

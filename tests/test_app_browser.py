@@ -7,8 +7,6 @@ own browser download is not used) and are skipped without it.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import socket
 import subprocess
@@ -18,102 +16,78 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
 
-ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update"]
-# Software WebGL is fill-rate bound, so pages are small: the screenshot that is looked at
-# is big enough to judge the framing, the others just big enough for the panel.
+from conftest import ROOT
+from utils import (
+    RENDER_TIMEOUT,
+    SMALL_VIEWPORT,
+    START_TIMEOUT,
+    colour_counts,
+    free_port,
+    needs_chromium,
+    pixels,
+    start_app,
+)
+
+# Software WebGL is fill-rate bound, so pages are small: big enough to judge the framing and the panel.
 VIEWPORT = {"width": 800, "height": 500}
-SMALL_VIEWPORT = {"width": 560, "height": 400}
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
-START_TIMEOUT = 60.0  # s: importing torch and loading the Panda's meshes takes a few seconds
-# s: software WebGL takes seconds per frame on a busy 2-core machine, and a new tab
-# compiles shaders and prefilters the environment map before its first frame.
-RENDER_TIMEOUT = 90.0
-
-needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(),
-                                    reason=f"{CHROMIUM} is missing (apt-get install chromium)")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def write_scene(path: Path, name: str, obstacles: list, goal: dict) -> None:
-    path.write_text(json.dumps({"name": name, "robot": {"finger_opening": 0.04}, "obstacles": obstacles,
-                                "start": READY, "goal": goal}))
+    path.write_text(
+        json.dumps(
+            {"name": name, "robot": {"finger_opening": 0.04}, "obstacles": obstacles, "start": READY, "goal": goal}
+        )
+    )
 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory) -> Path:
     """A folder for the dropdown: a shelf (one obstacle of each kind), a pose goal, a broken file."""
     folder = tmp_path_factory.mktemp("scenes")
-    write_scene(folder / "shelf.json", "test shelf", [
-        {"type": "box", "name": "table", "position": [0.6, 0.0, 0.2], "quaternion_xyzw": [0, 0, 0, 1],
-         "size": [0.4, 0.8, 0.4]},
-        {"type": "cylinder", "name": "post", "position": [0.5, -0.45, 0.4], "quaternion_xyzw": [0, 0, 0, 1],
-         "radius": 0.04, "height": 0.8},
-        {"type": "sphere", "name": "ball", "position": [0.55, 0.25, 0.5], "radius": 0.08},
-    ], {"joints": [0.6, 0.3, 0.0, -1.9, 0.0, 2.2, 0.785]})
-    write_scene(folder / "pose.json", "pose goal", [],
-                {"position": [0.5, 0.2, 0.4], "quaternion_xyzw": [1, 0, 0, 0]})
+    write_scene(
+        folder / "shelf.json",
+        "test shelf",
+        [
+            {
+                "type": "box",
+                "name": "table",
+                "position": [0.6, 0.0, 0.2],
+                "quaternion_xyzw": [0, 0, 0, 1],
+                "size": [0.4, 0.8, 0.4],
+            },
+            {
+                "type": "cylinder",
+                "name": "post",
+                "position": [0.5, -0.45, 0.4],
+                "quaternion_xyzw": [0, 0, 0, 1],
+                "radius": 0.04,
+                "height": 0.8,
+            },
+            {"type": "sphere", "name": "ball", "position": [0.55, 0.25, 0.5], "radius": 0.08},
+        ],
+        {"joints": [0.6, 0.3, 0.0, -1.9, 0.0, 2.2, 0.785]},
+    )
+    write_scene(folder / "pose.json", "pose goal", [], {"position": [0.5, 0.2, 0.4], "quaternion_xyzw": [1, 0, 0, 0]})
     (folder / "broken.json").write_text('{"name": ')
     return folder
 
 
 def run_app(*args: str) -> subprocess.CompletedProcess:
     """The app run to completion: for start-ups that must fail."""
-    return subprocess.run([sys.executable, str(ROOT / "app.py"), *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=START_TIMEOUT)
-
-
-@contextlib.contextmanager
-def start_app(args: list[str], logs: Path):
-    """``python app.py ARGS`` on a free port, yielded (URL, process) once it says it is serving.
-
-    Output goes to files in ``logs``, not pipes: nobody reads a pipe while the tests run,
-    and a full one would stall the app.
-    """
-    port = free_port()
-    with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
-        process = subprocess.Popen([sys.executable, str(ROOT / "app.py"), *args, "--port", str(port)],
-                                   cwd=ROOT, stdout=out, stderr=err)
-    deadline = time.monotonic() + START_TIMEOUT
-    while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
-        if process.poll() is not None:
-            pytest.fail(f"app exited with {process.returncode}: {(logs / 'stderr.txt').read_text()}")
-        if time.monotonic() > deadline:
-            process.kill()
-            pytest.fail(f"app did not start within {START_TIMEOUT} s: {(logs / 'stderr.txt').read_text()}")
-        time.sleep(0.2)
-    try:
-        yield f"http://127.0.0.1:{port}", process
-    finally:
-        process.terminate()
-        process.wait(timeout=10)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "app.py"), *args], cwd=ROOT, capture_output=True, text=True, timeout=START_TIMEOUT
+    )
 
 
 @pytest.fixture(scope="module")
 def app_url(scenes, tmp_path_factory):
     """The app serving shelf.json; its URL."""
-    with start_app(["--scene", str(scenes / "shelf.json"), "--scenes-dir", str(scenes)],
-                   tmp_path_factory.mktemp("app")) as (url, _):
+    with start_app(
+        ["--scene", str(scenes / "shelf.json"), "--scenes-dir", str(scenes)], tmp_path_factory.mktemp("app")
+    ) as (url, _):
         yield url
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture(scope="module")
@@ -125,29 +99,8 @@ def page(browser, app_url):
     page.close()
 
 
-def pixels(png: bytes) -> np.ndarray:
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-
-
-def colour_counts(rgb: np.ndarray) -> dict[str, int]:
-    """Pixels of the colours only the scene has, plus overall measures of a non-blank image.
-
-    The thresholds in the tests are far above what the page's own widgets (the green
-    "connected" icon, the orange notice bar, the axes gizmo) contribute.
-    """
-    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
-    quantized = (rgb // 16).reshape(-1, 3)
-    return {
-        "distinct": len(np.unique(quantized, axis=0)),
-        "std": int(rgb.std()),
-        "ghost": int(((g > r + 40) & (g > b + 20)).sum()),  # the translucent green goal robot
-        "obstacles": int(((r > b + 40) & (r > 100)).sum()),  # tan box, red sphere
-    }
-
-
 def scene_drawn(counts: dict[str, int]) -> bool:
-    return (counts["distinct"] >= 40 and counts["std"] >= 15 and counts["ghost"] >= 1000
-            and counts["obstacles"] >= 4000)
+    return counts["distinct"] >= 40 and counts["std"] >= 15 and counts["ghost"] >= 1000 and counts["obstacles"] >= 4000
 
 
 def open_app(browser, url: str, viewport: dict = VIEWPORT):
@@ -238,7 +191,8 @@ def test_port_in_use_exits_2_with_one_line(scenes):
         result = run_app("--scene", str(scenes / "shelf.json"), "--port", str(port))
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        f"gpd_viz: error: port {port} on 127.0.0.1 is already in use; pick another with --port"]
+        f"gpd_viz: error: port {port} on 127.0.0.1 is already in use; pick another with --port"
+    ]
 
 
 def test_obstacle_quaternions_are_read_as_xyzw():
@@ -249,9 +203,21 @@ def test_obstacle_quaternions_are_read_as_xyzw():
     # A 0.8 m bar along x, turned 90 degrees about z (x y z w), lies along y. Read as
     # w x y z, the same numbers are half a turn about (0, 1, 1): the bar would stay along x.
     quarter_turn_z = [0.0, 0.0, 0.7071068, 0.7071068]
-    scene = scene_from_dict({"obstacles": [{"type": "box", "name": "bar", "position": [2.0, 0.0, 0.0],
-                                            "quaternion_xyzw": quarter_turn_z, "size": [0.8, 0.02, 0.02]}],
-                             "start": READY, "goal": {"joints": READY}})
+    scene = scene_from_dict(
+        {
+            "obstacles": [
+                {
+                    "type": "box",
+                    "name": "bar",
+                    "position": [2.0, 0.0, 0.0],
+                    "quaternion_xyzw": quarter_turn_z,
+                    "size": [0.8, 0.02, 0.02],
+                }
+            ],
+            "start": READY,
+            "goal": {"joints": READY},
+        }
+    )
     bar = prepare(scene).outline[-8:]  # the obstacle's corners come after the robot's
     np.testing.assert_allclose(bar.min(0), [1.99, -0.4, -0.01], atol=1e-6)
     np.testing.assert_allclose(bar.max(0), [2.01, 0.4, 0.01], atol=1e-6)

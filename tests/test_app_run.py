@@ -16,16 +16,21 @@ from pathlib import Path
 
 import pytest
 
-from test_app_browser import (RENDER_TIMEOUT, ROOT, browser, colour_counts, needs_chromium, pixels,  # noqa: F401
-                              start_app)
+from conftest import ROOT
+from utils import (
+    RUN_TIMEOUT,
+    RUN_VIEWPORT,
+    choose,
+    colour_counts,
+    needs_chromium,
+    open_page,
+    pixels,
+    start_app,
+)
 
 SCREENSHOT = ROOT / "docs" / "app.png"
-RUN_TIMEOUT = 240.0  # s: a 64-step run on a busy 2-core machine
 SCENE_UPDATE = 20_000  # characters of JSON: a message this big carries the samples
 SCREENSHOT_VIEWPORT = {"width": 1100, "height": 720}
-# The tabs the tests drive: software WebGL's CPU per frame grows with the pixels drawn,
-# and it competes with the server for the cores.
-VIEWPORT = {"width": 640, "height": 420}
 pytestmark = [needs_chromium, pytest.mark.slow]
 
 
@@ -44,19 +49,21 @@ def scenes(tmp_path_factory) -> Path:
 def app(scenes, tmp_path_factory):
     """The app: its URL, and its process (to check it is still alive; ``process.logs`` holds its output)."""
     logs = tmp_path_factory.mktemp("run_app")
-    with start_app(["--scene", str(scenes / "dresser.json"), "--scenes-dir", str(scenes), "--samples", "4",
-                    "--waypoint-checkpoint", str(logs / "none.pt")], logs) as (url, process):
+    with start_app(
+        [
+            "--scene",
+            str(scenes / "dresser.json"),
+            "--scenes-dir",
+            str(scenes),
+            "--samples",
+            "4",
+            "--waypoint-checkpoint",
+            str(logs / "none.pt"),
+        ],
+        logs,
+    ) as (url, process):
         process.logs = logs
         yield url, process
-
-
-def open_page(browser, url: str, viewport: dict = VIEWPORT):
-    page = browser.new_page(viewport=viewport)
-    page.set_default_timeout(RENDER_TIMEOUT * 1000)
-    page.goto(url)
-    page.wait_for_selector("canvas")
-    page.get_by_role("button", name="Run").wait_for()
-    return page
 
 
 @pytest.fixture(scope="module")
@@ -116,11 +123,13 @@ def test_run_scrub_stitch_and_screenshot(page, app):
     # Not blank: many colours, contrast, and the scene's own tan obstacles.
     assert counts["distinct"] >= 40 and counts["std"] >= 15 and counts["obstacles"] >= 2000, counts
     SCREENSHOT.parent.mkdir(exist_ok=True)
-    from PIL import Image
     import io
+
+    from PIL import Image
+
     Image.open(io.BytesIO(png)).convert("RGB").quantize(128).save(SCREENSHOT, optimize=True)
     assert SCREENSHOT.stat().st_size < 1_000_000
-    page.set_viewport_size(VIEWPORT)
+    page.set_viewport_size(RUN_VIEWPORT)
     assert app[1].poll() is None
 
 
@@ -165,8 +174,7 @@ def scrub_latencies(page, presses: int = 12) -> list[float]:
         log = sorted((entry for worker in workers for entry in worker.evaluate("self.__ws")), key=lambda e: e[1])
         sent = next(t for kind, t, _ in log if kind == "sent")
         # The scene update carries the samples' points: far bigger than any GUI message.
-        received = next((t for kind, t, size in log if kind == "received" and t >= sent and size > SCENE_UPDATE),
-                        None)
+        received = next((t for kind, t, size in log if kind == "received" and t >= sent and size > SCENE_UPDATE), None)
         assert received is not None, f"no scene update after the slider message: {log}"
         latencies.append(received - sent)
     return latencies
@@ -207,11 +215,6 @@ def test_two_clients_share_state_and_a_leaving_client_stops_nothing(browser, pag
     page.get_by_text("done in").wait_for(timeout=RUN_TIMEOUT * 1000)
     wait_for_readout(page, 0)
     assert app[1].poll() is None
-
-
-def choose(page, label: str, option: str) -> None:
-    page.get_by_role("combobox", name=label).click()
-    page.get_by_role("option", name=option, exact=True).click()
 
 
 def test_missing_waypoint_checkpoint_is_reported_in_the_panel(page, app):

@@ -31,8 +31,7 @@ from gpd_viz.viz import run_panel
 from gpd_viz.viz.app import App
 from gpd_viz.viz.history import RunHistory
 from gpd_viz.viz.scene_view import SceneView, prepare
-from test_app_browser import SMALL_VIEWPORT, browser, free_port, needs_chromium  # noqa: F401
-from test_app_run import RUN_TIMEOUT, choose, open_page
+from utils import RUN_TIMEOUT, SMALL_VIEWPORT, choose, free_port, needs_chromium, open_page
 
 SAMPLES = 32  # per guide: a run takes seconds here, long enough to switch scenes in the middle of it
 WAIT_S = 120.0
@@ -91,14 +90,24 @@ def test_stitch_verdict_says_what_was_stitched():
     kept = StitchResult(True, [Segment("candidate", path, candidate=13, first=0, last=49)], time_s=0.01)
     assert run_panel.stitch_verdict(kept, run, first_final=12) == (
         "**Nothing to stitch:** the best final sample (guide 1 sample 1) is collision-free under pybullet, kept as "
-        "it is (50 waypoints, 0.0 s)")
-    stitched = StitchResult(True, [Segment("candidate", path[:10], 13, 0, 9), Segment("stitch", path[:5]),
-                                   Segment("candidate", path[:41], 2, 9, 49)], time_s=1.25)
+        "it is (50 waypoints, 0.0 s)"
+    )
+    stitched = StitchResult(
+        True,
+        [
+            Segment("candidate", path[:10], 13, 0, 9),
+            Segment("stitch", path[:5]),
+            Segment("candidate", path[:41], 2, 9, 49),
+        ],
+        time_s=1.25,
+    )
     assert run_panel.stitch_verdict(stitched, run, 12) == (
-        "**Stitched:** 3 segments (1 RRT-Connect stitch), 54 waypoints (1.2 s)")
+        "**Stitched:** 3 segments (1 RRT-Connect stitch), 54 waypoints (1.2 s)"
+    )
     failed = StitchResult(False, failure="no stitch from candidate 3 at waypoint 7 (4 attempts)", time_s=0.5)
     assert run_panel.stitch_verdict(failed, run, 12) == (
-        "**Stitching failed:** no stitch from candidate 3 at waypoint 7 (4 attempts) (0.5 s)")
+        "**Stitching failed:** no stitch from candidate 3 at waypoint 7 (4 attempts) (0.5 s)"
+    )
 
 
 # ---------------------------------------------------------------------------- the app, in this process
@@ -132,8 +141,11 @@ class Senders:
     def not_drawing(self) -> dict[str, int]:
         """Messages from our threads other than the draw loop: the worker, the play thread, viser's
         callback pool (viser's own event loop only relays what clients sent, and is left out)."""
-        return {name: n for name, n in self.threads.items()
-                if name.startswith(("gpd-", "ThreadPoolExecutor")) and name != "gpd-draw"}
+        return {
+            name: n
+            for name, n in self.threads.items()
+            if name.startswith(("gpd-", "ThreadPoolExecutor")) and name != "gpd-draw"
+        }
 
 
 @pytest.fixture(scope="module")
@@ -153,8 +165,7 @@ def clean(capfd):
     """Fails the test if any thread raised or anything drew a failure on stderr."""
     raised = []
     previous = threading.excepthook
-    threading.excepthook = lambda args: raised.append(f"{args.thread.name}: {args.exc_type.__name__}: "
-                                                      f"{args.exc_value}")
+    threading.excepthook = lambda args: raised.append(f"{args.thread.name}: {args.exc_type.__name__}: {args.exc_value}")
     yield
     threading.excepthook = previous
     err = capfd.readouterr().err
@@ -211,12 +222,14 @@ def test_readout_gives_pybullets_verdict_beside_the_spheres(served, pages, scene
     for page in pages:
         page.get_by_text(re.compile(rf"{sum(passes)} of {n} pass pybullet")).wait_for()
         page.get_by_text("Step t = 0 ").wait_for()
-        page.get_by_text(f"Final samples free: {free_spheres} of {n} by the sphere model, {sum(passes)} by "
-                         "pybullet").wait_for()
+        page.get_by_text(
+            f"Final samples free: {free_spheres} of {n} by the sphere model, {sum(passes)} by pybullet"
+        ).wait_for()
     readout = panel.controls.readout.content
     assert "| guide | min cost | mean cost | colliding (spheres) | free (pybullet) |" in readout
-    assert re.search(rf"\| swept-3cm \| [^|]+ \| [^|]+ \| {n - free_spheres} / {n} \| {sum(passes)} / {n} \|",
-                     readout), readout
+    assert re.search(
+        rf"\| swept-3cm \| [^|]+ \| [^|]+ \| {n - free_spheres} / {n} \| {sum(passes)} / {n} \|", readout
+    ), readout
     # A step before the last: no verdict there (pybullet judged the final samples only).
     slider = first.locator('[role=slider][aria-valuemax="64"]').first
     slider.focus()
@@ -236,8 +249,11 @@ def test_a_free_final_sample_is_kept_and_the_message_says_so(served, pages, scen
     for page in pages:
         page.get_by_text("Nothing to stitch:", exact=True).wait_for(timeout=RUN_TIMEOUT * 1000)
     message = app.run_panel.controls.message.content
-    assert re.search(r"the best final sample \(guide 1 sample \d+\) is collision-free under pybullet, kept as it "
-                     r"is \(50 waypoints, \d+\.\d s\)", message), message
+    assert re.search(
+        r"the best final sample \(guide 1 sample \d+\) is collision-free under pybullet, kept as it "
+        r"is \(50 waypoints, \d+\.\d s\)",
+        message,
+    ), message
     assert "segments" not in message
     path = app.run_panel.chosen_path()
     assert any(np.array_equal(path, q) for q in app.run_panel.history.steps[-1].q.flatten(0, 1).double().numpy())
@@ -295,8 +311,9 @@ def test_scene_switch_during_play_with_two_clients(served, pages, monkeypatch, c
     pages[0].get_by_role("button", name="Play").click()
     wait_until(lambda: panel.playing, "Play")
     wait_until(lambda: not np.allclose(shown_joints(app._view.robot), start, atol=1e-3), "the robot to move")
-    label, name = ("dresser.json", "dresser") if app._prepared.scene.name != "dresser" else ("tabletop.json",
-                                                                                          "tabletop")
+    label, name = (
+        ("dresser.json", "dresser") if app._prepared.scene.name != "dresser" else ("tabletop.json", "tabletop")
+    )
     show_scene(app, pages, label, name)
     assert not panel.playing
     new_start = np.asarray(app._prepared.scene.start)

@@ -24,9 +24,13 @@ def test_box_spheres_cover_the_box():
     rng = np.random.default_rng(0)
     local = (rng.random((5000, 3)) - 0.5) * np.array(box.size)
     x, y, z, w = np.array(box.quaternion_xyzw) / np.linalg.norm(box.quaternion_xyzw)
-    rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    rotation = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     points = local @ rotation.T + np.array(box.position)
     gaps = np.linalg.norm(points[:, None] - np.array(centers)[None], axis=-1).min(1)
     assert gaps.max() <= radius + 1e-9
@@ -38,8 +42,9 @@ def test_held_spheres_line_up_with_their_links_and_radii():
     robot = Robot(dtype=torch.float64, attached=scene_holding(0.3).robot.attached)
     q = torch.tensor(READY, dtype=torch.float64) + 0.2
     links = robot.link_transforms(q)
-    expected = torch.stack([links[k, :3, :3] @ local + links[k, :3, 3]
-                            for k, local in zip(robot.sphere_link.tolist(), robot.sphere_local)])
+    expected = torch.stack(
+        [links[k, :3, :3] @ local + links[k, :3, 3] for k, local in zip(robot.sphere_link.tolist(), robot.sphere_local)]
+    )
     assert torch.allclose(robot.spheres(q), expected, atol=1e-12)
     assert (robot.sphere_radii == robot.sphere_radii.max()).sum() >= 1  # the rod's spheres are among them
 

@@ -12,8 +12,16 @@ import pytest
 
 from conftest import ROOT, SCENES
 from gpd_viz import cli
-from gpd_viz.bench import (Record, format_tables, make_tasks, paper_tables, run_tasks, success_by_budget,
-                           success_cell, wilson)
+from gpd_viz.bench import (
+    Record,
+    format_tables,
+    make_tasks,
+    paper_tables,
+    run_tasks,
+    success_by_budget,
+    success_cell,
+    wilson,
+)
 from gpd_viz.importers import load_problems
 from gpd_viz.planners import Options, Planner, get_planner
 
@@ -24,13 +32,16 @@ HARD = SCENES / "hard"
 # ----------------------------------------------------------------------------- intervals and tables
 
 
-@pytest.mark.parametrize("k, n, lo, hi", [
-    (5, 10, 0.236593, 0.763407),  # the textbook example
-    (0, 10, 0.0, 0.277533),
-    (10, 10, 0.722467, 1.0),
-    (41, 42, 0.876788, 0.995785),  # 97.6 % on 42 problems: +-6 points is not +-1
-    (81, 263, 0.255289, 0.366210),
-])
+@pytest.mark.parametrize(
+    "k, n, lo, hi",
+    [
+        (5, 10, 0.236593, 0.763407),  # the textbook example
+        (0, 10, 0.0, 0.277533),
+        (10, 10, 0.722467, 1.0),
+        (41, 42, 0.876788, 0.995785),  # 97.6 % on 42 problems: +-6 points is not +-1
+        (81, 263, 0.255289, 0.366210),
+    ],
+)
 def test_wilson_interval_known_values(k, n, lo, hi):
     assert wilson(k, n) == pytest.approx((lo, hi), abs=1e-6)
 
@@ -43,14 +54,28 @@ def test_wilson_bad_input():
 
 
 def rec(planner, s, problem, ok, t=1.0, failure=None):
-    return Record(planner, s, problem, ok, 0.0, 0.0, t, 1.0 if ok else None, 5.0 if ok else None,
-                  None if ok else failure or "collides", 0)
+    return Record(
+        planner,
+        s,
+        problem,
+        ok,
+        0.0,
+        0.0,
+        t,
+        1.0 if ok else None,
+        5.0 if ok else None,
+        None if ok else failure or "collides",
+        0,
+    )
 
 
 def test_set_without_valid_problem_is_reported():
-    records = [rec("pd", "a", "1", True), rec("pd", "a", "2", False),
-               rec("pd", "b", "1", False, failure="invalid problem: start collides"),
-               rec("pd", "b", "2", False, failure="invalid problem: goal beyond limits")]
+    records = [
+        rec("pd", "a", "1", True),
+        rec("pd", "a", "2", False),
+        rec("pd", "b", "1", False, failure="invalid problem: start collides"),
+        rec("pd", "b", "2", False, failure="invalid problem: goal beyond limits"),
+    ]
     text = format_tables(records)
     assert "### b\n\nno valid problem: nothing to rate" in text and "2 invalid problem(s) left out: 1, 2" in text
     paper = paper_tables(records)
@@ -61,8 +86,12 @@ def test_set_without_valid_problem_is_reported():
 
 
 def test_success_by_budget_is_an_anytime_curve():
-    records = [rec("a", "s", "1", True, 0.5), rec("a", "s", "2", True, 2.0), rec("a", "s", "3", False, 9.0),
-               rec("a", "s", "4", False, failure="invalid problem: x")]
+    records = [
+        rec("a", "s", "1", True, 0.5),
+        rec("a", "s", "2", True, 2.0),
+        rec("a", "s", "3", False, 9.0),
+        rec("a", "s", "4", False, failure="invalid problem: x"),
+    ]
     curve = success_by_budget(records, np.array([0.1, 0.5, 1.0, 2.0, 100.0]))["a"]
     assert curve.tolist() == pytest.approx([0, 1 / 3, 1 / 3, 2 / 3, 2 / 3])
 
@@ -76,7 +105,10 @@ def test_seeds_count_within_a_set_so_growing_one_keeps_the_others():
     assert [t.seed for t in grown] == [10, 11, 12, 10, 11]
     done = [("cubby", cubby[0].name, "pd", 10), ("dresser", dresser[1].name, "pd", 11)]
     assert [(t.problem.name, t.planners) for t in make_tasks(cubby + dresser, ["pd"], 10, done)] == [
-        (cubby[1].name, ("pd",)), (cubby[2].name, ("pd",)), (dresser[0].name, ("pd",))]
+        (cubby[1].name, ("pd",)),
+        (cubby[2].name, ("pd",)),
+        (dresser[0].name, ("pd",)),
+    ]
 
 
 # ----------------------------------------------------------------------------- workers and crashes
@@ -120,13 +152,29 @@ def test_crashing_planner_and_dying_worker_are_recorded_and_the_run_goes_on():
     tasks = make_tasks(problems, ["rrt-connect", "die"], seed=0)
     records = list(run_tasks(tasks, Options(rrt_time=10.0), workers=2, resolve=resolve))
     assert sorted((r.problem, r.planner, r.success) for r in records) == sorted(
-        [(p.name, "rrt-connect", True) for p in problems] + [(p.name, "die", False) for p in problems])
+        [(p.name, "rrt-connect", True) for p in problems] + [(p.name, "die", False) for p in problems]
+    )
 
 
 def bench(tmp_path, *args, name="run.json"):
     out = tmp_path / name
-    code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "pd,rrt-connect", "--samples", "4",
-                     "--rrt-time", "10", "--json", str(out), "-q", *args])
+    code = cli.main(
+        [
+            "bench",
+            "--problems",
+            str(CUBBY),
+            "--planners",
+            "pd,rrt-connect",
+            "--samples",
+            "4",
+            "--rrt-time",
+            "10",
+            "--json",
+            str(out),
+            "-q",
+            *args,
+        ]
+    )
     assert code == 0
     return json.loads(out.read_text())["records"]
 
@@ -155,15 +203,46 @@ def test_resumed_run_skips_what_it_has(tmp_path, capsys):
 
 def test_other_options_do_not_resume(tmp_path, capsys):
     bench(tmp_path, "--limit", "1")
-    code = cli.main(["bench", "--problems", str(CUBBY), "--limit", "1", "--planners", "pd", "--samples", "8",
-                     "--rrt-time", "10", "--json", str(tmp_path / "run.json"), "-q"])
+    code = cli.main(
+        [
+            "bench",
+            "--problems",
+            str(CUBBY),
+            "--limit",
+            "1",
+            "--planners",
+            "pd",
+            "--samples",
+            "8",
+            "--rrt-time",
+            "10",
+            "--json",
+            str(tmp_path / "run.json"),
+            "-q",
+        ]
+    )
     assert code == 2 and "written with other options (samples: 4 there, 8 here)" in capsys.readouterr().err
 
 
 def test_killed_run_loses_nothing_it_finished(tmp_path):
     out = tmp_path / "run.json"
-    command = [sys.executable, "-m", "gpd_viz", "bench", "--problems", str(CUBBY), "--limit", "4", "--planners",
-               "rrt-connect", "--rrt-time", "10", "--json", str(out), "-q"]
+    command = [
+        sys.executable,
+        "-m",
+        "gpd_viz",
+        "bench",
+        "--problems",
+        str(CUBBY),
+        "--limit",
+        "4",
+        "--planners",
+        "rrt-connect",
+        "--rrt-time",
+        "10",
+        "--json",
+        str(out),
+        "-q",
+    ]
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 300
@@ -175,20 +254,22 @@ def test_killed_run_loses_nothing_it_finished(tmp_path):
     process.wait()
     kept = json.loads(out.read_text())["records"]
     assert 1 <= len(kept) <= 4
-    result = subprocess.run([*command, "--workers", "2"], cwd=ROOT, env=env, capture_output=True, text=True,
-                            timeout=600)
+    result = subprocess.run(
+        [*command, "--workers", "2"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
+    )
     assert result.returncode == 0, result.stderr
     if len(kept) < 4:
         assert f"{len(kept)} of 4 plans were there already; ran {4 - len(kept)}" in result.stderr
     final = json.loads(out.read_text())["records"]
-    assert final[:len(kept)] == kept and sorted(map(key, final)) == sorted({key(r) for r in final})
+    assert final[: len(kept)] == kept and sorted(map(key, final)) == sorted({key(r) for r in final})
     assert len(final) == 4
 
 
 def test_ray_address_without_ray_is_a_clear_error(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if it were not installed
-    code = cli.main(["bench", "--problems", str(CUBBY), "--limit", "1", "--planners", "rrt-connect",
-                     "--ray-address", "local", "-q"])
+    code = cli.main(
+        ["bench", "--problems", str(CUBBY), "--limit", "1", "--planners", "rrt-connect", "--ray-address", "local", "-q"]
+    )
     assert code == 2 and "Ray is not installed; pip install 'gpd_viz[ray]'" in capsys.readouterr().err
 
 
@@ -200,11 +281,14 @@ def test_ray_local_cluster_runs_the_tasks(tmp_path):
     assert all(r["failure"] is None or not r["failure"].startswith("error") for r in records)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--workers", "0"], "--workers must be positive"),
-    (["--steps", "0"], "--steps must be positive"),
-    (["--steps", "1000"], "more than the polynomial model's"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--workers", "0"], "--workers must be positive"),
+        (["--steps", "0"], "--steps must be positive"),
+        (["--steps", "1000"], "more than the polynomial model's"),
+    ],
+)
 def test_bench_bad_scale_options(capsys, args, message):
     code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "gpd", "-q", *args])
     assert code == 2 and message in capsys.readouterr().err
@@ -248,11 +332,14 @@ def test_hard_sample_is_proven_solvable_and_remade_from_its_seed(family):
         assert (new.obstacles, tuple(new.start), new.goal) == (scene.obstacles, tuple(scene.start), scene.goal)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--families", "cubby,attic"], "unknown family attic"),
-    (["--planner", "prm"], "unknown --planner 'prm'"),
-    (["--time-limit", "0"], "--time-limit must be positive"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--families", "cubby,attic"], "unknown family attic"),
+        (["--planner", "prm"], "unknown --planner 'prm'"),
+        (["--time-limit", "0"], "--time-limit must be positive"),
+    ],
+)
 def test_testset_bad_options(tmp_path, capsys, args, message):
     code = cli.main(["testset", "--out", str(tmp_path), "--per-family", "1", "-q", *args])
     assert code == 2 and message in capsys.readouterr().err
@@ -260,8 +347,22 @@ def test_testset_bad_options(tmp_path, capsys, args, message):
 
 @pytest.mark.slow
 def test_hard_testset_command_proves_and_resumes(tmp_path):
-    command = [sys.executable, "-m", "gpd_viz", "testset", "--out", str(tmp_path), "--per-family", "1",
-               "--families", "dresser_hard", "--time-limit", "30", "--solvable-only", "-q"]
+    command = [
+        sys.executable,
+        "-m",
+        "gpd_viz",
+        "testset",
+        "--out",
+        str(tmp_path),
+        "--per-family",
+        "1",
+        "--families",
+        "dresser_hard",
+        "--time-limit",
+        "30",
+        "--solvable-only",
+        "-q",
+    ]
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     result = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0 and "dresser_hard: 1/1 known solvable" in result.stdout, result.stderr

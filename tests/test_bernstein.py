@@ -139,9 +139,7 @@ def test_derivative_basis_endpoints_and_scaling(duration):
     # Closed forms at x = 0 and x = 1 of the Bernstein derivative.
     torch.testing.assert_close(vel[:, 0], c * (alpha[:, 1] - alpha[:, 0]) / duration)
     torch.testing.assert_close(vel[:, -1], c * (alpha[:, -1] - alpha[:, -2]) / duration)
-    torch.testing.assert_close(
-        acc[:, 0], c * (c - 1) * (alpha[:, 2] - 2 * alpha[:, 1] + alpha[:, 0]) / duration**2
-    )
+    torch.testing.assert_close(acc[:, 0], c * (c - 1) * (alpha[:, 2] - 2 * alpha[:, 1] + alpha[:, 0]) / duration**2)
     for order, helper in [(1, bz.velocity_basis), (2, bz.acceleration_basis), (3, bz.jerk_basis)]:
         unit = bz.derivative_basis(order, dtype=torch.float64)
         scaled = helper(duration=duration, dtype=torch.float64)

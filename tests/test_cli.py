@@ -9,8 +9,9 @@ from utils import VALID
 
 
 def run(*args):
-    result = subprocess.run([sys.executable, "-m", "gpd_viz", *args, "-q"], capture_output=True, text=True,
-                            cwd=ROOT, timeout=600)
+    result = subprocess.run(
+        [sys.executable, "-m", "gpd_viz", *args, "-q"], capture_output=True, text=True, cwd=ROOT, timeout=600
+    )
     return result.returncode, result.stdout, result.stderr
 
 
@@ -28,8 +29,9 @@ def write(tmp_path, name, data):
 
 
 def test_check_reports_bad_problems_and_goes_on(tmp_path):
-    colliding = dict(VALID, obstacles=[{"type": "sphere", "name": "ball", "position": [0.307, 0.0, 0.59],
-                                        "radius": 0.1}])
+    colliding = dict(
+        VALID, obstacles=[{"type": "sphere", "name": "ball", "position": [0.307, 0.0, 0.59], "radius": 0.1}]
+    )
     out_of_limits = dict(VALID, goal={"joints": [0, 0, 0, 0.5, 0, 1.6, 0.785]})
     write(tmp_path, "a_ok.json", VALID)
     write(tmp_path, "b_collides.json", colliding)

@@ -14,6 +14,7 @@ def hand_position(q=READY):
 
 def scene_with(*obstacles, opening=0.04):
     from gpd_viz.scene import RobotSetup
+
     return Scene("t", tuple(obstacles), READY, JointGoal(READY), RobotSetup(None, opening))
 
 
@@ -86,7 +87,11 @@ def test_sphere_checker_agrees_with_pybullet_and_errs_on_the_safe_side(name):
     q = robot.lower + (robot.upper - robot.lower) * torch.rand(600, 7, generator=g)
     c = compare_with_exact(scene, robot, q)
     exact_obstacle, sphere_obstacle, exact_self, sphere_self = (
-        c["exact_obstacle"], c["sphere_obstacle"], c["exact_self"], c["sphere_self"])
+        c["exact_obstacle"],
+        c["sphere_obstacle"],
+        c["exact_self"],
+        c["sphere_self"],
+    )
     # Safe side: whatever pybullet finds in collision, the spheres find too.
     assert not (exact_obstacle & ~sphere_obstacle).any()
     assert not (exact_self & ~sphere_self & ~exact_obstacle).any()

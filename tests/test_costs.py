@@ -5,7 +5,7 @@ import torch
 from conftest import SCENES
 from gpd_viz import bernstein
 from gpd_viz.collision import SphereChecker
-from gpd_viz.costs import SELF_STRIDE, PRESETS, Guide, guide_costs, guide_costs_and_collisions
+from gpd_viz.costs import PRESETS, SELF_STRIDE, Guide, guide_costs, guide_costs_and_collisions
 from gpd_viz.geometry import signed_distance
 from gpd_viz.robot import READY, Robot
 from gpd_viz.scene import Box, JointGoal, Scene, load_scene

@@ -24,9 +24,11 @@ def test_generate_resume_and_verify(tmp_path):
         scenes = json.loads(str(shard["scenes"]))
         alpha, scene_id = shard["alpha"].copy(), shard["scene_id"].copy()
     # each accepted polynomial is valid in its own scene under the exact checker
-    from gpd_viz.collision import ExactChecker
-    from gpd_viz import bernstein
     import torch
+
+    from gpd_viz import bernstein
+    from gpd_viz.collision import ExactChecker
+
     for a, sid in zip(alpha, scene_id):
         data = dict(scenes[str(sid)], start=a[:, 0].tolist(), goal={"joints": a[:, -1].tolist()})
         with ExactChecker(scene_from_dict(data)) as checker:
@@ -49,16 +51,24 @@ def test_other_options_refuse_to_mix(tmp_path):
     prepare(GenConfig(**{**SMALL.__dict__, "scenes": 4}), tmp_path)  # growing the job is fine
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--scenes", "-1"], "--scenes: must be positive"),
-    (["--families", "tabletop,kitchen"], "unknown family kitchen"),
-    (["--workers", "0"], "--workers: must be positive"),
-    (["--out", "/proc/nope"], "cannot write there"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--scenes", "-1"], "--scenes: must be positive"),
+        (["--families", "tabletop,kitchen"], "unknown family kitchen"),
+        (["--workers", "0"], "--workers: must be positive"),
+        (["--out", "/proc/nope"], "cannot write there"),
+    ],
+)
 def test_bad_options(tmp_path, args, words):
     base = ["--out", str(tmp_path / "d"), "--scenes", "1", "-q"]
-    result = subprocess.run([sys.executable, "-m", "gpd_viz", "datagen", *base, *args], capture_output=True,
-                            text=True, cwd=ROOT, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "gpd_viz", "datagen", *base, *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert result.returncode == 2 and words in result.stderr and "Traceback" not in result.stderr, result.stderr
 
 
@@ -68,6 +78,7 @@ def test_ray_local_cluster(tmp_path):
     config = GenConfig(families=("tabletop",), scenes=2, problems_per_scene=1, shard_size=1, seed=5, time_limit=0.5)
     summary = run(config, tmp_path, ray_address="local", progress=False)
     import ray
+
     ray.shutdown()
     assert summary["shards"] == 2
     local = run(config, tmp_path / "local", workers=1, progress=False)

@@ -45,9 +45,11 @@ def test_fast_path_matches_the_reference_on_the_shipped_checkpoints(path, batch)
         assert relative_error(model, x, step) <= 1e-5, (path.stem, batch, step)
 
 
-@pytest.mark.parametrize("config", [SMALL, MIXED, ModelConfig(T=8),
-                                    ModelConfig(space="waypoint", length=50, base=8, groups=4, mults=(1, 2, 4, 8))],
-                         ids=["small", "mixed", "T8", "waypoint-4-levels"])
+@pytest.mark.parametrize(
+    "config",
+    [SMALL, MIXED, ModelConfig(T=8), ModelConfig(space="waypoint", length=50, base=8, groups=4, mults=(1, 2, 4, 8))],
+    ids=["small", "mixed", "T8", "waypoint-4-levels"],
+)
 def test_fast_path_matches_the_reference_for_other_configs(config):
     model = perturbed(config)
     x = torch.randn(5, config.channels, config.length)
@@ -128,8 +130,9 @@ def test_training_after_fast_inference_is_as_before():
     losses = []
     for net in (model, twin):
         optimiser = torch.optim.Adam(net.parameters(), lr=1e-2)
-        losses.append([_train_step(net, schedule, data, 16, torch.Generator().manual_seed(k), optimiser)
-                       for k in range(3)])
+        losses.append(
+            [_train_step(net, schedule, data, 16, torch.Generator().manual_seed(k), optimiser) for k in range(3)]
+        )
     assert losses[0] == losses[1]
     assert all(torch.equal(a, b) for a, b in zip(model.parameters(), twin.parameters()))
     after = relative_error(model.eval(), data[:8], 30)  # the fast path follows the trained weights

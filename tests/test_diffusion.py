@@ -6,9 +6,22 @@ import torch
 from torch import nn
 
 from gpd_viz import bernstein
-from gpd_viz.diffusion import (ModelConfig, Normalisation, TemporalUNet, cosine_schedule, default_config,
-                               denoise_step, load_checkpoint, load_dataset, load_training_arrays, parameter_count,
-                               prior_steps, sample_prior, save_checkpoint, write_model_card)
+from gpd_viz.diffusion import (
+    ModelConfig,
+    Normalisation,
+    TemporalUNet,
+    cosine_schedule,
+    default_config,
+    denoise_step,
+    load_checkpoint,
+    load_dataset,
+    load_training_arrays,
+    parameter_count,
+    prior_steps,
+    sample_prior,
+    save_checkpoint,
+    write_model_card,
+)
 from gpd_viz.diffusion.checkpoint import FORMAT, TRAIN_STATE_FORMAT
 from utils import SMALL, write_lines
 
@@ -61,8 +74,15 @@ def test_schedule_rejects_zero_steps():
 # ----------------------------------------------------------------------------- denoiser
 
 
-@pytest.mark.parametrize("config", [default_config("polynomial"), default_config("waypoint"), SMALL,
-                                    ModelConfig(space="waypoint", length=50, base=8, groups=4, mults=(1, 2, 4, 8))])
+@pytest.mark.parametrize(
+    "config",
+    [
+        default_config("polynomial"),
+        default_config("waypoint"),
+        SMALL,
+        ModelConfig(space="waypoint", length=50, base=8, groups=4, mults=(1, 2, 4, 8)),
+    ],
+)
 def test_unet_shapes_and_gradients(config):
     model = TemporalUNet(config)
     x = torch.randn(3, 7, config.length, requires_grad=True)
@@ -82,13 +102,16 @@ def test_unet_size_and_config():
     assert config.length == 50 and ModelConfig.from_dict(config.to_dict()) == config
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(space="joint"), "space must be one of"),
-    (dict(base=12), "groups=8 must divide"),
-    (dict(mults=()), "mults must be positive"),
-    (dict(kernel_size=4), "kernel_size must be odd"),
-    (dict(T=0), "T must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(space="joint"), "space must be one of"),
+        (dict(base=12), "groups=8 must divide"),
+        (dict(mults=()), "mults must be positive"),
+        (dict(kernel_size=4), "kernel_size must be odd"),
+        (dict(T=0), "T must be >= 1"),
+    ],
+)
 def test_model_config_rejects_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ModelConfig(**kwargs)
@@ -140,8 +163,12 @@ def test_bad_data_folders(tmp_path):
     np.savez(tmp_path / "empty" / "shard_00000.npz", alpha=np.zeros((2, 7, 8), np.float32))
     with pytest.raises(ValueError, match=r"shard_00000\.npz: missing arrays \['waypoints', 'scene_id'\]"):
         load_training_arrays(tmp_path / "empty", "polynomial")
-    np.savez(tmp_path / "empty" / "shard_00000.npz", alpha=np.zeros((2, 7, 8), np.float32),
-             waypoints=np.zeros((3, 50, 7), np.float32), scene_id=np.zeros(2, np.int64))
+    np.savez(
+        tmp_path / "empty" / "shard_00000.npz",
+        alpha=np.zeros((2, 7, 8), np.float32),
+        waypoints=np.zeros((3, 50, 7), np.float32),
+        scene_id=np.zeros(2, np.int64),
+    )
     with pytest.raises(ValueError, match="expected alpha"):
         load_training_arrays(tmp_path / "empty", "polynomial")
     with pytest.raises(ValueError, match="space must be one of"):
@@ -230,9 +257,15 @@ def test_denoise_step_adds_guidance_to_the_mean_and_keeps_leading_dims():
 def saved(tmp_path, config=SMALL, name="prior.pt"):
     model = TemporalUNet(config)
     norm = Normalisation(torch.full((7,), -1.0), torch.full((7,), 1.0))
-    card = {"data": {"trajectories": 10, "scenes": 3, "families": ["lines"], "path": "data"}, "steps": 5,
-            "final_loss": 0.25, "date": "2025-01-01", "space": config.space,
-            "parameters": parameter_count(model), "command": "python -m gpd_viz train data"}
+    card = {
+        "data": {"trajectories": 10, "scenes": 3, "families": ["lines"], "path": "data"},
+        "steps": 5,
+        "final_loss": 0.25,
+        "date": "2025-01-01",
+        "space": config.space,
+        "parameters": parameter_count(model),
+        "command": "python -m gpd_viz train data",
+    }
     return save_checkpoint(tmp_path / name, model.state_dict(), config, norm, card), model
 
 
@@ -247,8 +280,16 @@ def test_checkpoint_round_trip_with_weights_only(tmp_path):
     assert saved(tmp_path, default_config("waypoint"), "w.pt")[0].stat().st_size < 25e6  # the larger default
     text = write_model_card(path).read_text()
     assert path.with_suffix(".md").exists()
-    for needle in ("trajectories: 10", "families: lines", "steps: 5", "0.25", "2025-01-01", "base 8",
-                   f"parameters: {parameter_count(model)}", "python -m gpd_viz train data"):
+    for needle in (
+        "trajectories: 10",
+        "families: lines",
+        "steps: 5",
+        "0.25",
+        "2025-01-01",
+        "base 8",
+        f"parameters: {parameter_count(model)}",
+        "python -m gpd_viz train data",
+    ):
         assert needle in text
 
 
@@ -270,8 +311,11 @@ def test_checkpoint_errors(tmp_path):
     with pytest.raises(ValueError, match="training state"):
         load_checkpoint(tmp_path / "state.pt")
     torch.save(dict(raw, config=dict(raw["config"], base=16)), tmp_path / "shape.pt")
-    with pytest.raises(ValueError, match=r"does not match the weights: .*weight has shape \(8, 7, 3\) in the file, "
-                                         r"\(16, 7, 3\) for the config"):
+    with pytest.raises(
+        ValueError,
+        match=r"does not match the weights: .*weight has shape \(8, 7, 3\) in the file, "
+        r"\(16, 7, 3\) for the config",
+    ):
         load_checkpoint(tmp_path / "shape.pt")
     with pytest.raises(ValueError, match="'polynomial' space, expected 'waypoint'"):
         load_checkpoint(path, expected_space="waypoint")

@@ -240,9 +240,7 @@ def test_gradcheck_against_finite_differences():
     x = torch.tensor(points, requires_grad=True)
     assert torch.autograd.gradcheck(lambda p: signed_distance(shapes, p), (x,), eps=1e-6, atol=1e-6)
     radii = torch.rand(len(points), dtype=torch.float64, requires_grad=True)
-    assert torch.autograd.gradcheck(
-        lambda p, r: sphere_signed_distance(shapes, p, r), (x, radii), eps=1e-6, atol=1e-6
-    )
+    assert torch.autograd.gradcheck(lambda p, r: sphere_signed_distance(shapes, p, r), (x, radii), eps=1e-6, atol=1e-6)
 
 
 def point_gradients(shapes: Shapes, points: torch.Tensor) -> torch.Tensor:

@@ -57,14 +57,21 @@ def test_moveit_pair_object_pose_dimensions_and_joint_order(tmp_path):
     assert scene.robot.finger_opening == 0.065
 
 
-@pytest.mark.parametrize("scene, request_text, words", [
-    (SCENE.replace("type: box", "type: cone"), REQUEST, "unsupported primitive type 'cone'"),
-    (SCENE.replace("[0.1, 0.2, 0.3]", "[0.1, 0.2]"), REQUEST, "dimensions: must have 3 numbers"),
-    (SCENE.replace("[0.1, 0.2, 0.3]", "[0.1, -0.2, 0.3]"), REQUEST, "dimensions[1]: must be positive"),
-    (SCENE, REQUEST.replace("panda_joint7, position: 0.7", "panda_joint9, position: 0.7"), "missing arm joint(s): panda_joint7"),
-    (SCENE, REQUEST.replace("0.785, 0.065", "0.785, .nan"), "must be finite"),
-    (SCENE + "\n  - [unclosed", REQUEST, "invalid YAML"),
-])
+@pytest.mark.parametrize(
+    "scene, request_text, words",
+    [
+        (SCENE.replace("type: box", "type: cone"), REQUEST, "unsupported primitive type 'cone'"),
+        (SCENE.replace("[0.1, 0.2, 0.3]", "[0.1, 0.2]"), REQUEST, "dimensions: must have 3 numbers"),
+        (SCENE.replace("[0.1, 0.2, 0.3]", "[0.1, -0.2, 0.3]"), REQUEST, "dimensions[1]: must be positive"),
+        (
+            SCENE,
+            REQUEST.replace("panda_joint7, position: 0.7", "panda_joint9, position: 0.7"),
+            "missing arm joint(s): panda_joint7",
+        ),
+        (SCENE, REQUEST.replace("0.785, 0.065", "0.785, .nan"), "must be finite"),
+        (SCENE + "\n  - [unclosed", REQUEST, "invalid YAML"),
+    ],
+)
 def test_moveit_bad_input(tmp_path, scene, request_text, words):
     with pytest.raises(SceneError) as info:
         load_moveit(*write_pair(tmp_path, scene, request_text))
@@ -110,4 +117,5 @@ def test_robometrics_pose_goals_match_their_ik_solutions():
 
 def robot_rotation(q):
     from gpd_viz.geometry import quaternion_xyzw_to_matrix
+
     return quaternion_xyzw_to_matrix(torch.tensor(q, dtype=torch.float32))

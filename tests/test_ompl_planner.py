@@ -36,10 +36,12 @@ def test_no_path_within_the_time_limit_is_a_failure():
 
 
 def test_ompl_is_quiet():
-    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); from utils import GOAL, wall_scene;"
-            "from gpd_viz.collision import ExactChecker; from gpd_viz.ompl_planner import plan;"
-            "from gpd_viz.robot import READY;"
-            "c = ExactChecker(wall_scene()); r = plan(c, READY, GOAL, time_limit=2.0, seed=1); print(r.solved)")
+    code = (
+        f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); from utils import GOAL, wall_scene;"
+        "from gpd_viz.collision import ExactChecker; from gpd_viz.ompl_planner import plan;"
+        "from gpd_viz.robot import READY;"
+        "c = ExactChecker(wall_scene()); r = plan(c, READY, GOAL, time_limit=2.0, seed=1); print(r.solved)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "True", out.stdout + out.stderr
     assert "leaked" not in out.stderr and "Info:" not in out.stdout + out.stderr, out.stderr

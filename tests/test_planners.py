@@ -14,8 +14,18 @@ from gpd_viz.costs import PRESETS, Preset
 from gpd_viz.diffusion.checkpoint import load_checkpoint, save_checkpoint
 from gpd_viz.evaluation import jerk, judge, path_length
 from gpd_viz.importers import Problem, load_problems
-from gpd_viz.planners import (PLANNERS, Context, DiffusionPlanner, Options, ProblemError, diffusion_steps,
-                              gaussian_polynomials, get_planner, load_model, stitch_candidates)
+from gpd_viz.planners import (
+    PLANNERS,
+    Context,
+    DiffusionPlanner,
+    Options,
+    ProblemError,
+    diffusion_steps,
+    gaussian_polynomials,
+    get_planner,
+    load_model,
+    stitch_candidates,
+)
 from gpd_viz.scene import JointGoal, load_scene
 
 FAST = Options(samples=4, gaussian_samples=200)
@@ -128,8 +138,7 @@ def test_invalid_problem_is_a_failure_for_every_planner():
 def test_planner_errors_and_nan_are_recorded_and_the_run_goes_on(tmp_path, tabletop):
     problem, _ = tabletop
     model, config, norm, card = load_checkpoint(ROOT / "checkpoints" / "gpd_panda.pt")
-    state = {k: torch.full_like(v, float("nan")) if v.is_floating_point() else v
-             for k, v in model.state_dict().items()}
+    state = {k: torch.full_like(v, float("nan")) if v.is_floating_point() else v for k, v in model.state_dict().items()}
     nan_path = save_checkpoint(tmp_path / "nan.pt", state, config, norm, card)
     options = dataclasses.replace(FAST, checkpoints={"polynomial": nan_path, "waypoint": tmp_path / "none.pt"})
     records = _records(problem, ["gpd", "waypoint", "rrt-connect"], options)
@@ -140,8 +149,10 @@ def test_planner_errors_and_nan_are_recorded_and_the_run_goes_on(tmp_path, table
 
 def test_summary_counts_success_and_times():
     def rec(planner, ok, t):
-        return Record(planner, "s", f"p{t}", ok, t, 0.0, t, 1.0 if ok else None, 5.0 if ok else None,
-                      None if ok else "x")
+        return Record(
+            planner, "s", f"p{t}", ok, t, 0.0, t, 1.0 if ok else None, 5.0 if ok else None, None if ok else "x"
+        )
+
     rows = summary_rows([rec("a", True, 1.0), rec("a", False, 3.0), rec("a", True, 2.0), rec("b", True, 4.0)])["s"]
     assert rows[0][:5] == ("a", "3", "66.7", "20.8-93.9", "2.000") and rows[0][-1] == "5"
     assert rows[1][:3] == ("b", "1", "100.0")
@@ -149,25 +160,53 @@ def test_summary_counts_success_and_times():
 
 def test_bench_command_writes_records(tmp_path, capsys):
     out = tmp_path / "bench" / "run.json"
-    code = cli.main(["bench", "--problems", str(SCENES / "heldout" / "cubby"), "--limit", "2", "--planners",
-                     "pd,rrt-connect", "--samples", "4", "--json", str(out), "-q"])
+    code = cli.main(
+        [
+            "bench",
+            "--problems",
+            str(SCENES / "heldout" / "cubby"),
+            "--limit",
+            "2",
+            "--planners",
+            "pd,rrt-connect",
+            "--samples",
+            "4",
+            "--json",
+            str(out),
+            "-q",
+        ]
+    )
     assert code == 0
     records = json.loads(out.read_text())["records"]
     assert len(records) == 4 and {r["planner"] for r in records} == {"pd", "rrt-connect"}
-    keys = {"planner", "set", "problem", "success", "time_denoise_s", "time_stitch_s", "time_total_s",
-            "path_length", "jerk", "failure", "seed"}
+    keys = {
+        "planner",
+        "set",
+        "problem",
+        "success",
+        "time_denoise_s",
+        "time_stitch_s",
+        "time_total_s",
+        "path_length",
+        "jerk",
+        "failure",
+        "seed",
+    }
     assert all(set(r) == keys for r in records)
     assert all(r["success"] for r in records if r["planner"] == "rrt-connect")
     printed = capsys.readouterr().out
     assert "### cubby" in printed and "| rrt-connect | 2 | 100.0 |" in printed
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--planners", "gpd,magic"], "unknown planner 'magic'"),
-    (["--limit", "0"], "--limit must be positive"),
-    (["--waypoint-checkpoint", "/nonexistent/w.pt", "--planners", "waypoint"], "no waypoint checkpoint"),
-    (["--json", "/proc/forbidden/out.json"], "cannot write"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--planners", "gpd,magic"], "unknown planner 'magic'"),
+        (["--limit", "0"], "--limit must be positive"),
+        (["--waypoint-checkpoint", "/nonexistent/w.pt", "--planners", "waypoint"], "no waypoint checkpoint"),
+        (["--json", "/proc/forbidden/out.json"], "cannot write"),
+    ],
+)
 def test_bench_bad_options(capsys, args, message):
     code = cli.main(["bench", "--problems", str(SCENES / "cubby.json"), "-q", *args])
     assert code == 2 and message in capsys.readouterr().err
@@ -175,13 +214,21 @@ def test_bench_bad_options(capsys, args, message):
 
 def test_paper_tables_from_records(tmp_path):
     def rec(planner, s, problem, ok):
-        return Record(planner, s, problem, ok, 0.5, 0.1, 0.7, 2.0 if ok else None, 9.0 if ok else None,
-                      None if ok else "collides")
-    records = [rec("gpd", "a", "1", True), rec("gpd", "a", "2", False), rec("gpd", "b", "1", True),
-               rec("rrt", "a", "1", True), Record("rrt", "b", "9", False, 0, 0, 0, None, None, "invalid problem: x")]
+        return Record(
+            planner, s, problem, ok, 0.5, 0.1, 0.7, 2.0 if ok else None, 9.0 if ok else None, None if ok else "collides"
+        )
+
+    records = [
+        rec("gpd", "a", "1", True),
+        rec("gpd", "a", "2", False),
+        rec("gpd", "b", "1", True),
+        rec("rrt", "a", "1", True),
+        Record("rrt", "b", "9", False, 0, 0, 0, None, None, "invalid problem: x"),
+    ]
     path = tmp_path / "r.json"
     path.write_text(json.dumps({"records": [r.to_dict() for r in records]}))
     from gpd_viz.bench import paper_tables, read_records
+
     text = paper_tables(read_records(path))
     assert "| planner | a (n=2) | b (n=1) | all |" in text
     assert "| gpd | 50 [9-91] | 100 [21-100] | 66.7 [20.8-93.9] |" in text

@@ -20,15 +20,15 @@ T = 64  # the shipped checkpoint's diffusion steps
 
 
 def app(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "app.py"), *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "app.py"), *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout
+    )
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("rrd") / "dresser.rrd"
-    result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--record", str(out), "--headless",
-                 "--samples", "2")
+    result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--record", str(out), "--headless", "--samples", "2")
     assert result.returncode in (0, 1), result.stderr  # 1: recorded, but stitching found no path
     assert f"wrote {out}" in result.stdout
     return out
@@ -53,11 +53,21 @@ def test_recording_verifies_and_has_the_documented_entities(recording):
         verified = subprocess.run([str(RERUN), "rrd", "verify", str(recording)], capture_output=True, text=True)
         assert verified.returncode == 0, verified.stderr
     steps = steps_per_entity(recording)
-    for entity in ("/world/obstacles/0_top", "/world/robot_joints", "/world/goal", "/world/plan",
-                   "/world/diffusion/trajectories", "/world/diffusion/best",
-                   "/world/diffusion/control_points/swept-3cm", "/world/diffusion/gradients/swept-3cm",
-                   "/costs/swept-3cm/min", "/costs/swept-3cm/mean", "/costs/colliding",
-                   "/world/stitch/segments", "/stitch/events"):
+    for entity in (
+        "/world/obstacles/0_top",
+        "/world/robot_joints",
+        "/world/goal",
+        "/world/plan",
+        "/world/diffusion/trajectories",
+        "/world/diffusion/best",
+        "/world/diffusion/control_points/swept-3cm",
+        "/world/diffusion/gradients/swept-3cm",
+        "/costs/swept-3cm/min",
+        "/costs/swept-3cm/mean",
+        "/costs/colliding",
+        "/world/stitch/segments",
+        "/stitch/events",
+    ):
         assert entity in steps, f"{entity} missing; have {sorted(steps)}"
     # The robot's meshes came through Rerun's URDF loader (the package:// paths resolved).
     assert any(e.startswith("/world/robot/") and "visual_geometries" in e for e in steps), sorted(steps)
@@ -68,8 +78,9 @@ def test_recording_verifies_and_has_the_documented_entities(recording):
 def test_wrong_checkpoint_exits_2_with_one_line(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_text("not a checkpoint")
-    result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--checkpoint", str(bad), "--port", "8089",
-                 timeout=120)
+    result = app(
+        "--scene", str(ROOT / "scenes" / "dresser.json"), "--checkpoint", str(bad), "--port", "8089", timeout=120
+    )
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("gpd_viz: error: checkpoint:") and "bad.pt" in lines[0], lines
@@ -77,12 +88,21 @@ def test_wrong_checkpoint_exits_2_with_one_line(tmp_path):
 
 def test_missing_checkpoint_exits_2_with_one_line(tmp_path):
     missing = tmp_path / "none.pt"
-    result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--checkpoint", str(missing), "--headless",
-                 "--record", str(tmp_path / "out.rrd"), timeout=120)
+    result = app(
+        "--scene",
+        str(ROOT / "scenes" / "dresser.json"),
+        "--checkpoint",
+        str(missing),
+        "--headless",
+        "--record",
+        str(tmp_path / "out.rrd"),
+        timeout=120,
+    )
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
         f"gpd_viz: error: {missing}: no polynomial checkpoint; train one with "
-        f"`python -m gpd_viz train data/train --out {missing}`"]
+        f"`python -m gpd_viz train data/train --out {missing}`"
+    ]
 
 
 def test_unreachable_goal_exits_2_with_the_reason(tmp_path):
@@ -100,8 +120,17 @@ def test_unreachable_goal_exits_2_with_the_reason(tmp_path):
 @pytest.mark.slow
 def test_fewer_steps_respace_the_schedule(tmp_path):
     out = tmp_path / "short.rrd"
-    result = app("--scene", str(ROOT / "scenes" / "cubby.json"), "--record", str(out), "--headless",
-                 "--samples", "2", "--steps", "8")
+    result = app(
+        "--scene",
+        str(ROOT / "scenes" / "cubby.json"),
+        "--record",
+        str(out),
+        "--headless",
+        "--samples",
+        "2",
+        "--steps",
+        "8",
+    )
     assert result.returncode in (0, 1), result.stderr
     assert steps_per_entity(out)["/world/diffusion/trajectories"] == set(range(9))
 
@@ -111,14 +140,22 @@ def test_record_needs_headless():
     assert result.returncode == 2 and "--headless and --record go together" in result.stderr
 
 
-
 def test_held_box_moves_with_the_hand(tmp_path):
     """A scene with a held box: the box has its own entity, posed at every waypoint of the plan."""
     from rerun.chunk import RrdReader
 
     out = tmp_path / "holding.rrd"
-    result = app("--scene", str(ROOT / "scenes" / "cubby_holding.json"), "--record", str(out), "--headless",
-                 "--samples", "2", "--steps", "4")
+    result = app(
+        "--scene",
+        str(ROOT / "scenes" / "cubby_holding.json"),
+        "--record",
+        str(out),
+        "--headless",
+        "--samples",
+        "2",
+        "--steps",
+        "4",
+    )
     assert result.returncode in (0, 1), result.stderr
     waypoints = {}
     for chunk in RrdReader(out).stream():
@@ -151,8 +188,9 @@ def test_every_robot_frame_has_a_transform_path_to_the_world(recording):
     parent: dict[str, str] = {}
     frames: set[str] = set()
     for entity in components(recording).values():
-        for parents, children in zip(entity.get("Transform3D:parent_frame", []),
-                                     entity.get("Transform3D:child_frame", [])):
+        for parents, children in zip(
+            entity.get("Transform3D:parent_frame", []), entity.get("Transform3D:child_frame", [])
+        ):
             for p, c in zip(parents, children):
                 assert parent.setdefault(c, p) == p, f"{c} has two parents: {parent[c]} and {p}"
         for batch in entity.get("CoordinateFrame:frame", []):
@@ -178,8 +216,15 @@ def test_the_blueprint_lays_out_the_debugging_views(recording):
             views[entity["ViewBlueprint:space_origin"][0][0]] = entity["ViewBlueprint:class_identifier"][0][0]
         if "TimePanelBlueprint:timeline" in entity:
             assert entity["TimePanelBlueprint:timeline"] == [["diffusion_step"]]
-    assert views == {"/world": "3D", "/costs/swept-3cm": "TimeSeries", "/costs/colliding": "TimeSeries",
-                     "/stitch": "TextLog"}, views
-    targets = [e["SpatialInformation:target_frame"] for e in components(recording, store).values()
-               if "SpatialInformation:target_frame" in e]
+    assert views == {
+        "/world": "3D",
+        "/costs/swept-3cm": "TimeSeries",
+        "/costs/colliding": "TimeSeries",
+        "/stitch": "TextLog",
+    }, views
+    targets = [
+        e["SpatialInformation:target_frame"]
+        for e in components(recording, store).values()
+        if "SpatialInformation:target_frame" in e
+    ]
     assert targets == [[["tf#/world"]]], targets

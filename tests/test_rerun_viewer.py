@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from test_app_browser import CHROMIUM, CHROMIUM_ARGS, free_port
+from conftest import CHROMIUM, CHROMIUM_ARGS
+from utils import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 RERUN = Path(sys.executable).with_name("rerun")
@@ -59,9 +60,23 @@ def web_viewer(rrd: Path, log: Path) -> Iterator[str]:
         # BROWSER=true: the CLI would open the page in a desktop browser; the test opens it itself.
         # A session of its own: the venv's `rerun` is a Python script that starts the viewer binary as a
         # child, which must be stopped too.
-        server = subprocess.Popen([str(RERUN), "--web-viewer", "--renderer", "webgl", "--web-viewer-port", str(http),
-                                   "--port", str(grpc), str(rrd)], stdout=out, stderr=subprocess.STDOUT,
-                                  env={**os.environ, "BROWSER": "true"}, start_new_session=True)
+        server = subprocess.Popen(
+            [
+                str(RERUN),
+                "--web-viewer",
+                "--renderer",
+                "webgl",
+                "--web-viewer-port",
+                str(http),
+                "--port",
+                str(grpc),
+                str(rrd),
+            ],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "BROWSER": "true"},
+            start_new_session=True,
+        )
     try:
         deadline = time.monotonic() + 60
         while not (listening(http) and listening(grpc)):
@@ -146,9 +161,25 @@ def recordings(tmp_path_factory) -> dict[str, Path]:
 
     folder = tmp_path_factory.mktemp("viewer")
     run = folder / "dresser.rrd"
-    result = subprocess.run([sys.executable, str(ROOT / "app.py"), "--scene", str(ROOT / "scenes" / "dresser.json"),
-                             "--record", str(run), "--headless", "--samples", "8", "--steps", "16"],
-                            cwd=ROOT, capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "app.py"),
+            "--scene",
+            str(ROOT / "scenes" / "dresser.json"),
+            "--record",
+            str(run),
+            "--headless",
+            "--samples",
+            "8",
+            "--steps",
+            "16",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode in (0, 1), result.stderr  # 1: recorded, but stitching found no path
     world = folder / "world.rrd"
     context = Context.build(load_scene(ROOT / "scenes" / "dresser.json"))

@@ -38,8 +38,10 @@ def test_fk_matches_pybullet_link_frames():
     client = pb.connect(pb.DIRECT)
     try:
         body = pb.loadURDF(str(panda_urdf_path()), useFixedBase=True, physicsClientId=client)
-        index = {pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
-                 for j in range(pb.getNumJoints(body, physicsClientId=client))}
+        index = {
+            pb.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+            for j in range(pb.getNumJoints(body, physicsClientId=client))
+        }
         for q in random_q(robot, 20, seed=1):
             for j, v in enumerate(q.tolist()):
                 pb.resetJointState(body, j, v, physicsClientId=client)
@@ -125,8 +127,14 @@ def test_ik_prefers_valid_solutions_nearest_the_start():
     q = robot.ik(target[:3, 3], quat, near=near, num_seeds=64, generator=torch.Generator().manual_seed(0))
     assert (q - near).abs().max() < 0.05  # the ready pose itself is among the solutions
     # forbid solutions with joint 1 near zero: the answer must be another one
-    q2 = robot.ik(target[:3, 3], quat, near=near, num_seeds=128, valid=lambda s: s[:, 0].abs() > 0.5,
-                  generator=torch.Generator().manual_seed(0))
+    q2 = robot.ik(
+        target[:3, 3],
+        quat,
+        near=near,
+        num_seeds=128,
+        valid=lambda s: s[:, 0].abs() > 0.5,
+        generator=torch.Generator().manual_seed(0),
+    )
     assert q2[0].abs() > 0.5
 
 

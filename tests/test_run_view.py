@@ -9,7 +9,7 @@ from gpd_viz.robot import Robot
 from gpd_viz.scene import load_scene
 from gpd_viz.viz.run_view import RunView
 from gpd_viz.viz.scene_view import prepare
-from test_app_browser import free_port
+from utils import free_port
 
 
 def test_the_ghost_carries_the_held_box_and_drops_it_for_a_bare_scene():
@@ -22,12 +22,12 @@ def test_the_ghost_carries_the_held_box_and_drops_it_for_a_bare_scene():
         view.set_held(robot)
         q = np.array(scene.start) + 0.3
         view.show_ghost(q)
-        (box,) = view._held
+        (box,) = view.held
         pose = robot.held_poses(torch.tensor(q)).numpy()[0]
         assert np.allclose(box.position, pose[:3, 3], atol=1e-5)
         assert tuple(box.dimensions) == scene.robot.attached[0].box.size
         view.set_held(Robot())  # next scene holds nothing
-        assert view._held == []
+        assert view.held == ()
         view.show_ghost(q)
     finally:
         server.stop()

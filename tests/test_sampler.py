@@ -3,8 +3,13 @@ import torch
 
 from conftest import SCENES
 from gpd_viz.collision import SphereChecker
-from gpd_viz.costs import (PRESETS, Guide, guide_costs_and_collisions, guide_costs_and_gradient,
-                            reference_costs_and_gradient)
+from gpd_viz.costs import (
+    PRESETS,
+    Guide,
+    guide_costs_and_collisions,
+    guide_costs_and_gradient,
+    reference_costs_and_gradient,
+)
 from gpd_viz.diffusion import sampler
 from gpd_viz.diffusion.dataset import Normalisation
 from gpd_viz.diffusion.denoiser import ModelConfig, TemporalUNet
@@ -25,8 +30,20 @@ def setup():
 
 def run(setup, guides, guidance=True, seed=0):
     scene, checker, model, schedule, norm = setup
-    return list(guided_steps(model, schedule, norm, checker, guides, 6, scene.start, scene.goal.joints,
-                             torch.Generator().manual_seed(seed), guidance=guidance))
+    return list(
+        guided_steps(
+            model,
+            schedule,
+            norm,
+            checker,
+            guides,
+            6,
+            scene.start,
+            scene.goal.joints,
+            torch.Generator().manual_seed(seed),
+            guidance=guidance,
+        )
+    )
 
 
 def test_stream_has_t_plus_one_records_with_fixed_ends(setup):

@@ -7,9 +7,20 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import SCENES
-from gpd_viz.scene import (Box, Cylinder, JointGoal, PoseGoal, SceneError, Sphere, load_scene, save_scene,
-                           scene_from_dict, scene_to_dict)
+from gpd_viz.scene import (
+    Box,
+    Cylinder,
+    JointGoal,
+    PoseGoal,
+    SceneError,
+    Sphere,
+    load_scene,
+    save_scene,
+    scene_from_dict,
+    scene_to_dict,
+)
 from utils import VALID
+
 
 def error_of(data, tmp_path=None) -> SceneError:
     with pytest.raises(SceneError) as info:
@@ -25,8 +36,14 @@ def test_bundled_scenes_load():
 
 
 def test_attached_objects_round_trip(tmp_path):
-    held = {"type": "box", "name": "cup", "link": "panda_hand", "position": [0, 0, 0.12],
-            "quaternion_xyzw": [0, 0, 0, 1], "size": [0.05, 0.05, 0.08]}
+    held = {
+        "type": "box",
+        "name": "cup",
+        "link": "panda_hand",
+        "position": [0, 0, 0.12],
+        "quaternion_xyzw": [0, 0, 0, 1],
+        "size": [0.05, 0.05, 0.08],
+    }
     scene = scene_from_dict({**VALID, "robot": {"attached": [held]}}, source="demo.json")
     (a,) = scene.robot.attached
     assert a.link == "panda_hand" and a.box == Box("cup", (0, 0, 0.12), (0, 0, 0, 1), (0.05, 0.05, 0.08))
@@ -55,34 +72,48 @@ def test_pose_goal_and_quaternion_normalised():
     assert scene_from_dict(scene_to_dict(scene)).goal == scene.goal
 
 
-@pytest.mark.parametrize("mutate, field, words", [
-    (lambda d: d.pop("start"), "start", "missing"),
-    (lambda d: d["obstacles"][0].pop("size"), "obstacles[0].size", "missing"),
-    (lambda d: d["obstacles"][0].update(size=[1, 2]), "obstacles[0].size", "3 numbers, got 2"),
-    (lambda d: d["obstacles"][0].update(size=[1, -2, 1]), "obstacles[0].size[1]", "positive"),
-    (lambda d: d["obstacles"][1].update(radius=0), "obstacles[1].radius", "positive"),
-    (lambda d: d["obstacles"][2].update(type="cone"), "obstacles[2].type", "unknown obstacle type 'cone'"),
-    (lambda d: d["obstacles"][0].update(position=[0, float("nan"), 0]), "obstacles[0].position[1]", "finite"),
-    (lambda d: d["obstacles"][0].update(position=[0, "a", 0]), "obstacles[0].position[1]", "number"),
-    (lambda d: d["obstacles"][0].update(quaternion_xyzw=[0, 0, 0, 0]), "obstacles[0].quaternion_xyzw", "zero"),
-    (lambda d: d["obstacles"][0].update(colour="red"), "obstacles[0]", "colour"),
-    (lambda d: d.update(start=[0] * 6), "start", "7 numbers, got 6"),
-    (lambda d: d.update(start=[0] * 6 + [math.inf]), "start[6]", "finite"),
-    (lambda d: d.update(goal={"joints": [0] * 8}), "goal.joints", "7 numbers, got 8"),
-    (lambda d: d.update(goal={"pose": 1}), "goal", "joints"),
-    (lambda d: d.update(goal={"position": [0, 0, 0]}), "goal.quaternion_xyzw", "missing"),
-    (lambda d: d.update(robot={"finger_opening": 0.5}), "robot.finger_opening", "[0, 0.1]"),
-    (lambda d: d.update(robot={"attached": {"type": "box"}}), "robot.attached", "must be a list"),
-    (lambda d: d.update(robot={"attached": [{"type": "sphere", "position": [0, 0, 0], "radius": 0.1}]}),
-     "robot.attached[0].type", "must be boxes"),
-    (lambda d: d.update(robot={"attached": [{"type": "box", "position": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 1],
-                                             "size": [0.1, 0, 0.1]}]}),
-     "robot.attached[0].size[1]", "positive"),
-    (lambda d: d.update(obstacles={}), "obstacles", "must be a list"),
-    (lambda d: d["obstacles"][1].update(name="table"), "obstacles", "unique"),
-    (lambda d: d.update(extra=1), "", "extra"),
-    (lambda d: d.update(format="other/9"), "format", "unsupported"),
-])
+@pytest.mark.parametrize(
+    "mutate, field, words",
+    [
+        (lambda d: d.pop("start"), "start", "missing"),
+        (lambda d: d["obstacles"][0].pop("size"), "obstacles[0].size", "missing"),
+        (lambda d: d["obstacles"][0].update(size=[1, 2]), "obstacles[0].size", "3 numbers, got 2"),
+        (lambda d: d["obstacles"][0].update(size=[1, -2, 1]), "obstacles[0].size[1]", "positive"),
+        (lambda d: d["obstacles"][1].update(radius=0), "obstacles[1].radius", "positive"),
+        (lambda d: d["obstacles"][2].update(type="cone"), "obstacles[2].type", "unknown obstacle type 'cone'"),
+        (lambda d: d["obstacles"][0].update(position=[0, float("nan"), 0]), "obstacles[0].position[1]", "finite"),
+        (lambda d: d["obstacles"][0].update(position=[0, "a", 0]), "obstacles[0].position[1]", "number"),
+        (lambda d: d["obstacles"][0].update(quaternion_xyzw=[0, 0, 0, 0]), "obstacles[0].quaternion_xyzw", "zero"),
+        (lambda d: d["obstacles"][0].update(colour="red"), "obstacles[0]", "colour"),
+        (lambda d: d.update(start=[0] * 6), "start", "7 numbers, got 6"),
+        (lambda d: d.update(start=[0] * 6 + [math.inf]), "start[6]", "finite"),
+        (lambda d: d.update(goal={"joints": [0] * 8}), "goal.joints", "7 numbers, got 8"),
+        (lambda d: d.update(goal={"pose": 1}), "goal", "joints"),
+        (lambda d: d.update(goal={"position": [0, 0, 0]}), "goal.quaternion_xyzw", "missing"),
+        (lambda d: d.update(robot={"finger_opening": 0.5}), "robot.finger_opening", "[0, 0.1]"),
+        (lambda d: d.update(robot={"attached": {"type": "box"}}), "robot.attached", "must be a list"),
+        (
+            lambda d: d.update(robot={"attached": [{"type": "sphere", "position": [0, 0, 0], "radius": 0.1}]}),
+            "robot.attached[0].type",
+            "must be boxes",
+        ),
+        (
+            lambda d: d.update(
+                robot={
+                    "attached": [
+                        {"type": "box", "position": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 1], "size": [0.1, 0, 0.1]}
+                    ]
+                }
+            ),
+            "robot.attached[0].size[1]",
+            "positive",
+        ),
+        (lambda d: d.update(obstacles={}), "obstacles", "must be a list"),
+        (lambda d: d["obstacles"][1].update(name="table"), "obstacles", "unique"),
+        (lambda d: d.update(extra=1), "", "extra"),
+        (lambda d: d.update(format="other/9"), "format", "unsupported"),
+    ],
+)
 def test_bad_fields_name_file_field_and_problem(mutate, field, words):
     data = copy.deepcopy(VALID)
     mutate(data)
@@ -92,8 +123,12 @@ def test_bad_fields_name_file_field_and_problem(mutate, field, words):
 
 
 def test_bad_files(tmp_path):
-    cases = {"missing.json": None, "bad.json": b"{\"name\": ", "latin1.json": "{\"name\": \"caf\xe9\"}".encode("latin-1"),
-             "list.json": b"[1, 2]"}
+    cases = {
+        "missing.json": None,
+        "bad.json": b'{"name": ',
+        "latin1.json": '{"name": "caf\xe9"}'.encode("latin-1"),
+        "list.json": b"[1, 2]",
+    }
     messages = {}
     for name, content in cases.items():
         if content is not None:
@@ -113,13 +148,35 @@ def test_bad_files(tmp_path):
 json_values = st.recursive(
     st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=5),
     lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
-    max_leaves=12)
+    max_leaves=12,
+)
 
 
 @settings(max_examples=300, suppress_health_check=[HealthCheck.too_slow], deadline=None)
-@given(path=st.lists(st.sampled_from(["obstacles", 0, 1, 2, "size", "position", "goal", "joints", "start",
-                                       "robot", "radius", "type", "quaternion_xyzw"]), min_size=1, max_size=3),
-       value=json_values)
+@given(
+    path=st.lists(
+        st.sampled_from(
+            [
+                "obstacles",
+                0,
+                1,
+                2,
+                "size",
+                "position",
+                "goal",
+                "joints",
+                "start",
+                "robot",
+                "radius",
+                "type",
+                "quaternion_xyzw",
+            ]
+        ),
+        min_size=1,
+        max_size=3,
+    ),
+    value=json_values,
+)
 def test_parser_never_crashes_on_mutations(path, value):
     """Any value planted anywhere gives a Scene or a SceneError, never another exception."""
     data = copy.deepcopy(VALID)

@@ -25,8 +25,16 @@ FAST = dict(batch_size=16, lr=1e-3, quiet=True)
 
 def test_training_reduces_the_loss_and_the_prior_learns_lines(tmp_path):
     write_lines(tmp_path / "data", n=512, noise=0.01)
-    result = train(ModelConfig(), tmp_path / "data", tmp_path / "prior.pt", steps=300, batch_size=64, lr=2e-3,
-                   save_every=100, quiet=True)
+    result = train(
+        ModelConfig(),
+        tmp_path / "data",
+        tmp_path / "prior.pt",
+        steps=300,
+        batch_size=64,
+        lr=2e-3,
+        save_every=100,
+        quiet=True,
+    )
     first, last = np.mean(result.losses[:20]), np.mean(result.losses[-50:])
     assert result.step == 300 and len(result.losses) == 300
     assert last < 0.5 * first, (first, last)
@@ -65,8 +73,13 @@ def test_resume_refuses_other_options(tmp_path):
     write_lines(tmp_path / "data", n=32)
     train(SMALL, tmp_path / "data", tmp_path / "run.pt", steps=2, **FAST)
     with pytest.raises(ValueError, match=r"run\.pt\.state: was trained with another model config \(base differ"):
-        train(ModelConfig(base=16, groups=4, mults=(1, 2), time_dim=16), tmp_path / "data", tmp_path / "run.pt",
-              steps=4, **FAST)
+        train(
+            ModelConfig(base=16, groups=4, mults=(1, 2), time_dim=16),
+            tmp_path / "data",
+            tmp_path / "run.pt",
+            steps=4,
+            **FAST,
+        )
     with pytest.raises(ValueError, match="was trained with --seed 0, not 1"):
         train(SMALL, tmp_path / "data", tmp_path / "run.pt", steps=4, seed=1, **FAST)
     (tmp_path / "run.pt.state").write_bytes(b"garbage")
@@ -74,15 +87,18 @@ def test_resume_refuses_other_options(tmp_path):
         train(SMALL, tmp_path / "data", tmp_path / "run.pt", steps=4, **FAST)
 
 
-@pytest.mark.parametrize("kwargs, error, message", [
-    (dict(steps=0), ValueError, "steps must be >= 1"),
-    (dict(lr=0.0), ValueError, "lr must be > 0"),
-    (dict(batch_size=0), ValueError, "batch_size must be >= 1"),
-    (dict(device="tpu"), ValueError, "--device 'tpu'"),
-    (dict(data_dir="missing"), FileNotFoundError, "missing does not exist"),
-    (dict(config=ModelConfig(length=16)), ValueError, r"expects \(N, 7, 16\)"),
-    (dict(out_path="."), ValueError, "is a folder"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        (dict(steps=0), ValueError, "steps must be >= 1"),
+        (dict(lr=0.0), ValueError, "lr must be > 0"),
+        (dict(batch_size=0), ValueError, "batch_size must be >= 1"),
+        (dict(device="tpu"), ValueError, "--device 'tpu'"),
+        (dict(data_dir="missing"), FileNotFoundError, "missing does not exist"),
+        (dict(config=ModelConfig(length=16)), ValueError, r"expects \(N, 7, 16\)"),
+        (dict(out_path="."), ValueError, "is a folder"),
+    ],
+)
 def test_bad_training_input(tmp_path, kwargs, error, message):
     write_lines(tmp_path / "data", n=8)
     args = dict(config=SMALL, data_dir=tmp_path / "data", out_path=tmp_path / "p.pt", steps=2, **FAST)
@@ -108,8 +124,25 @@ def cli(argv):
 def test_cli_trains_and_writes_checkpoint_state_and_card(tmp_path, capsys):
     write_lines(tmp_path / "data", n=32)
     out = tmp_path / "ckpt" / "prior.pt"
-    code = cli(["train", str(tmp_path / "data"), "--out", str(out), "--steps", "3", "--batch-size", "8",
-                "--base", "8", "--mults", "1,2", "--time-dim", "16", "-q"])
+    code = cli(
+        [
+            "train",
+            str(tmp_path / "data"),
+            "--out",
+            str(out),
+            "--steps",
+            "3",
+            "--batch-size",
+            "8",
+            "--base",
+            "8",
+            "--mults",
+            "1,2",
+            "--time-dim",
+            "16",
+            "-q",
+        ]
+    )
     assert code == 0
     assert out.exists() and out.with_name("prior.pt.state").exists() and out.with_suffix(".md").exists()
     assert "wrote" in capsys.readouterr().out
@@ -117,11 +150,14 @@ def test_cli_trains_and_writes_checkpoint_state_and_card(tmp_path, capsys):
     assert "--base 8 --mults 1,2 --time-dim 16" in card and "steps: 3" in card
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--mults", "1,x"], "--mults: expected comma-separated integers"),
-    (["--base", "12"], "groups=8 must divide"),
-    (["--steps", "0"], "steps must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--mults", "1,x"], "--mults: expected comma-separated integers"),
+        (["--base", "12"], "groups=8 must divide"),
+        (["--steps", "0"], "steps must be >= 1"),
+    ],
+)
 def test_cli_bad_options_exit_2(tmp_path, capsys, argv, message):
     write_lines(tmp_path / "data", n=8)
     assert cli(["train", str(tmp_path / "data"), "--out", str(tmp_path / "p.pt"), "-q", *argv]) == 2
@@ -153,9 +189,24 @@ def test_torchrun_two_cpu_processes(tmp_path):
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(SCRIPT))
     out = tmp_path / "out" / "prior.pt"
-    result = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node=2",
-                             str(script), str(tmp_path / "data"), str(out), "10"],
-                            capture_output=True, text=True, timeout=120, env=run_env(), cwd=tmp_path)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torch.distributed.run",
+            "--standalone",
+            "--nproc-per-node=2",
+            str(script),
+            str(tmp_path / "data"),
+            str(out),
+            "10",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=run_env(),
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     checkpoint = torch.load(out, weights_only=True)
     assert checkpoint["card"]["world_size"] == 2 and checkpoint["card"]["steps"] == 10
@@ -170,8 +221,12 @@ def test_killed_job_resumes_from_its_last_save(tmp_path):
     script.write_text(textwrap.dedent(SCRIPT))
     out = tmp_path / "prior.pt"
     state = tmp_path / "prior.pt.state"
-    job = subprocess.Popen([sys.executable, str(script), str(tmp_path / "data"), str(out), "100000"],
-                           env=run_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    job = subprocess.Popen(
+        [sys.executable, str(script), str(tmp_path / "data"), str(out), "100000"],
+        env=run_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 60
         while not state.exists() or read_torch_file(state, "state")["step"] < 10:

@@ -19,8 +19,13 @@ def swing(yaw_from: float, yaw_to: float) -> np.ndarray:
 def test_paths_pass_matches_check_path_and_checks_between_waypoints():
     # A block where READY's hand is: the swing from -1 to +1 rad passes through it, while both its
     # waypoints are 0.3 m clear of it.
-    block = {"type": "box", "name": "block", "position": [0.31, 0.0, 0.49], "quaternion_xyzw": [0, 0, 0, 1],
-             "size": [0.08, 0.08, 0.08]}
+    block = {
+        "type": "box",
+        "name": "block",
+        "position": [0.31, 0.0, 0.49],
+        "quaternion_xyzw": [0, 0, 0, 1],
+        "size": [0.08, 0.08, 0.08],
+    }
     scene = scene_from_dict({"obstacles": [block], "start": list(READY), "goal": {"joints": list(READY)}})
     through = swing(-1.0, 1.0)
     beside = swing(-1.0, -0.6)

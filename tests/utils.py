@@ -1,12 +1,21 @@
 """Helpers shared by several test modules (fixtures live in conftest.py)."""
 
+import contextlib
 import dataclasses
+import io
 import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
+from PIL import Image
 
-from conftest import SCENES
+from conftest import CHROMIUM, ROOT, SCENES
 from gpd_viz import bernstein
 from gpd_viz.diffusion import ModelConfig
 from gpd_viz.robot import READY, Robot
@@ -18,10 +27,21 @@ VALID = {
     "name": "demo",
     "robot": {"finger_opening": 0.04},
     "obstacles": [
-        {"type": "box", "name": "table", "position": [0.6, 0, -0.01], "quaternion_xyzw": [0, 0, 0, 1],
-         "size": [0.8, 1.2, 0.02]},
-        {"type": "cylinder", "name": "can", "position": [0.5, 0.2, 0.1], "quaternion_xyzw": [0, 0, 0, 1],
-         "radius": 0.05, "height": 0.2},
+        {
+            "type": "box",
+            "name": "table",
+            "position": [0.6, 0, -0.01],
+            "quaternion_xyzw": [0, 0, 0, 1],
+            "size": [0.8, 1.2, 0.02],
+        },
+        {
+            "type": "cylinder",
+            "name": "can",
+            "position": [0.5, 0.2, 0.1],
+            "quaternion_xyzw": [0, 0, 0, 1],
+            "radius": 0.05,
+            "height": 0.2,
+        },
         {"type": "sphere", "name": "ball", "position": [0.4, -0.3, 0.2], "radius": 0.05},
     ],
     "start": [0, -0.785, 0, -2.356, 0, 1.571, 0.785],
@@ -36,16 +56,22 @@ def wall_scene():
     """A wall in the straight-line path of the hand between start and goal."""
     robot = Robot()
     mid = robot.link_pose(torch.tensor((np.array(READY) + GOAL) / 2, dtype=torch.float32))[:3, 3].tolist()
-    return Scene("wall", (Box("wall", tuple(mid), (0, 0, 0.38268343, 0.92387953), (0.04, 0.3, 0.5)),),
-                 READY, JointGoal(tuple(GOAL)))
+    return Scene(
+        "wall",
+        (Box("wall", tuple(mid), (0, 0, 0.38268343, 0.92387953), (0.04, 0.3, 0.5)),),
+        READY,
+        JointGoal(tuple(GOAL)),
+    )
 
 
 def kernel_scene(name: str) -> Scene:
     """A bundled scene; dresser.json gets a sphere and a cylinder, so that it has every obstacle kind."""
     scene = load_scene(SCENES / name)
     if name == "dresser.json":  # a sphere and a tilted cylinder near the drawers
-        extra = (Sphere("ball", (0.55, 0.1, 0.45), 0.06),
-                 Cylinder("can", (0.5, -0.15, 0.35), (0.3, 0.0, 0.0, 0.954), 0.04, 0.2))
+        extra = (
+            Sphere("ball", (0.55, 0.1, 0.45), 0.06),
+            Cylinder("can", (0.5, -0.15, 0.35), (0.3, 0.0, 0.0, 0.954), 0.04, 0.2),
+        )
         scene = dataclasses.replace(scene, obstacles=scene.obstacles + extra)
     return scene
 
@@ -72,6 +98,92 @@ def write_lines(directory, n=64, shards=2, noise=0.02, seed=0):
     waypoints = bernstein.decode(torch.from_numpy(alpha)).numpy().transpose(0, 2, 1)  # (n, 50, 7)
     (directory / "dataset.json").write_text(json.dumps({"config": {"families": ["lines"]}}))
     for k, idx in enumerate(np.array_split(np.arange(n), shards)):
-        np.savez(directory / f"shard_{k:05d}.npz", alpha=alpha[idx], waypoints=waypoints[idx],
-                 scene_id=(idx // 4).astype(np.int64), kind=np.array(["task_task"] * len(idx)))
+        np.savez(
+            directory / f"shard_{k:05d}.npz",
+            alpha=alpha[idx],
+            waypoints=waypoints[idx],
+            scene_id=(idx // 4).astype(np.int64),
+            kind=np.array(["task_task"] * len(idx)),
+        )
     return alpha, waypoints
+
+
+# ----------------------------------------------------------------------------- the app in a real browser
+
+# Software WebGL's CPU per frame grows with the pixels drawn, so tabs are small.
+SMALL_VIEWPORT = {"width": 560, "height": 400}
+RUN_VIEWPORT = {"width": 640, "height": 420}  # the run tests' tabs
+RUN_TIMEOUT = 240.0  # s: a 64-step run on a busy 2-core machine
+START_TIMEOUT = 60.0  # s: importing torch and loading the Panda's meshes takes a few seconds
+# s: software WebGL takes seconds per frame on a busy 2-core machine, and a new tab
+# compiles shaders and prefilters the environment map before its first frame.
+RENDER_TIMEOUT = 90.0
+
+needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def start_app(args: list[str], logs: Path):
+    """``python app.py ARGS`` on a free port, yielded (URL, process) once it says it is serving.
+
+    Output goes to files in ``logs``, not pipes: nobody reads a pipe while the tests run,
+    and a full one would stall the app.
+    """
+    port = free_port()
+    with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
+        process = subprocess.Popen(
+            [sys.executable, str(ROOT / "app.py"), *args, "--port", str(port)], cwd=ROOT, stdout=out, stderr=err
+        )
+    deadline = time.monotonic() + START_TIMEOUT
+    while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
+        if process.poll() is not None:
+            pytest.fail(f"app exited with {process.returncode}: {(logs / 'stderr.txt').read_text()}")
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"app did not start within {START_TIMEOUT} s: {(logs / 'stderr.txt').read_text()}")
+        time.sleep(0.2)
+    try:
+        yield f"http://127.0.0.1:{port}", process
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+
+
+def pixels(png: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def colour_counts(rgb: np.ndarray) -> dict[str, int]:
+    """Pixels of the colours only the scene has, plus overall measures of a non-blank image.
+
+    The thresholds in the tests are far above what the page's own widgets (the green
+    "connected" icon, the orange notice bar, the axes gizmo) contribute.
+    """
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    quantized = (rgb // 16).reshape(-1, 3)
+    return {
+        "distinct": len(np.unique(quantized, axis=0)),
+        "std": int(rgb.std()),
+        "ghost": int(((g > r + 40) & (g > b + 20)).sum()),  # the translucent green goal robot
+        "obstacles": int(((r > b + 40) & (r > 100)).sum()),  # tan box, red sphere
+    }
+
+
+def open_page(browser, url: str, viewport: dict = RUN_VIEWPORT):
+    page = browser.new_page(viewport=viewport)
+    page.set_default_timeout(RENDER_TIMEOUT * 1000)
+    page.goto(url)
+    page.wait_for_selector("canvas")
+    page.get_by_role("button", name="Run").wait_for()
+    return page
+
+
+def choose(page, label: str, option: str) -> None:
+    page.get_by_role("combobox", name=label).click()
+    page.get_by_role("option", name=option, exact=True).click()

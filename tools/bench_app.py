@@ -36,14 +36,14 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 import viser  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
+from test_app_browser import CHROMIUM, CHROMIUM_ARGS, START_TIMEOUT, free_port  # noqa: E402
+from test_app_run import SCREENSHOT_VIEWPORT, open_page, scrub_latencies  # noqa: E402
 
 from gpd_viz.costs import PRESETS  # noqa: E402
 from gpd_viz.planners import PLANNERS, Context, Options, diffusion_steps  # noqa: E402
 from gpd_viz.scene import load_scene  # noqa: E402
 from gpd_viz.viz.app import App  # noqa: E402
 from gpd_viz.viz.scene_view import prepare  # noqa: E402
-from test_app_browser import CHROMIUM, CHROMIUM_ARGS, START_TIMEOUT, free_port  # noqa: E402
-from test_app_run import SCREENSHOT_VIEWPORT, open_page, scrub_latencies  # noqa: E402
 
 STREAM_PROBE = (Path(__file__).with_name("stream_probe.js")).read_text()
 RUN_TIMEOUT = 300.0  # s
@@ -58,7 +58,7 @@ class Variant:
     viewport: dict
 
     @staticmethod
-    def parse(text: str) -> "Variant":
+    def parse(text: str) -> Variant:
         """``NAME=ROOT@WxH``; ROOT and @WxH may be left out (this checkout, the README screenshot's tab)."""
         match = re.fullmatch(r"([\w.-]+)=([^@]*)(?:@(\d+)x(\d+))?", text)
         if match is None:
@@ -107,8 +107,9 @@ def shares(before: dict[str, float], after: dict[str, float], seconds: float) ->
     return {role: 100 * (after[role] - before.get(role, 0.0)) / seconds for role in after}
 
 
-def stream_once(browser_type, variant: Variant, scene: Path, samples: int, logs: Path, idle_s: float,
-                omp: int | None) -> dict:
+def stream_once(
+    browser_type, variant: Variant, scene: Path, samples: int, logs: Path, idle_s: float, omp: int | None
+) -> dict:
     """One fresh app and browser: load, sit idle, press Run, wait for the last step; the page's timings."""
     port = free_port()
     # As a user starts it: torch picks its own thread count unless --omp says otherwise.
@@ -117,9 +118,22 @@ def stream_once(browser_type, variant: Variant, scene: Path, samples: int, logs:
     if omp is not None:
         env["OMP_NUM_THREADS"] = str(omp)
     with (logs / "stdout.txt").open("w") as out, (logs / "stderr.txt").open("w") as err:
-        server = subprocess.Popen([sys.executable, str(variant.root / "app.py"), "--scene", str(scene), "--samples",
-                                   str(samples), "--port", str(port)], cwd=variant.root, env=env, stdout=out,
-                                  stderr=err)
+        server = subprocess.Popen(
+            [
+                sys.executable,
+                str(variant.root / "app.py"),
+                "--scene",
+                str(scene),
+                "--samples",
+                str(samples),
+                "--port",
+                str(port),
+            ],
+            cwd=variant.root,
+            env=env,
+            stdout=out,
+            stderr=err,
+        )
     try:
         deadline = time.monotonic() + START_TIMEOUT
         while "gpd_viz: showing" not in (logs / "stdout.txt").read_text():
@@ -128,8 +142,7 @@ def stream_once(browser_type, variant: Variant, scene: Path, samples: int, logs:
             time.sleep(0.2)
         browser = browser_type.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         try:
-            return _measure(browser.new_page(viewport=variant.viewport), f"http://127.0.0.1:{port}", server.pid,
-                            idle_s)
+            return _measure(browser.new_page(viewport=variant.viewport), f"http://127.0.0.1:{port}", server.pid, idle_s)
         finally:
             browser.close()
     finally:
@@ -210,28 +223,44 @@ def stream(args) -> None:
                 r = stream_once(p.chromium, variant, args.scene.resolve(), args.samples, logs, args.idle, args.omp)
                 results[variant.name].append(r)
                 cpu = lambda c: ", ".join(f"{k} {v:.0f}%" for k, v in sorted(c.items()) if v >= 1)  # noqa: E731
-                print(f"{variant.name} run {run + 1}: server done {r['server_done_s']:.1f} s; page: first step "
-                      f"{r['first_step_s']:.1f} s, 'done' shown {r['done_shown_s']:.1f} s, last scene update "
-                      f"{r['last_frame_s']:.1f} s, {r['steps_before_done']} steps shown before 'done' "
-                      f"({r['steps_shown']} in all), slider moved {r['slider_moves']} times; {r['scene_updates']} scene updates of {r['update_kb']:.0f} kB "
-                      f"median ({r['run_bytes'] / 1e6:.2f} MB); {r['frames']} long frames, {r['frame_ms']:.0f} ms "
-                      f"median; CPU idle: {cpu(r['idle_cpu'])}; run: {cpu(r['run_cpu'])}", flush=True)
+                print(
+                    f"{variant.name} run {run + 1}: server done {r['server_done_s']:.1f} s; page: first step "
+                    f"{r['first_step_s']:.1f} s, 'done' shown {r['done_shown_s']:.1f} s, last scene update "
+                    f"{r['last_frame_s']:.1f} s, {r['steps_before_done']} steps shown before 'done' "
+                    f"({r['steps_shown']} in all), slider moved {r['slider_moves']} times; "
+                    f"{r['scene_updates']} scene updates of {r['update_kb']:.0f} kB "
+                    f"median ({r['run_bytes'] / 1e6:.2f} MB); {r['frames']} long frames, {r['frame_ms']:.0f} ms "
+                    f"median; CPU idle: {cpu(r['idle_cpu'])}; run: {cpu(r['run_cpu'])}",
+                    flush=True,
+                )
                 if args.trace:
                     print("  readout (s after Run:t):", " ".join(f"{t:.1f}:{k}" for t, k in r["trace"]))
                     print("  slider (s after Run:t):", " ".join(f"{t:.1f}:{k}" for t, k in r["slider_trace"]))
-                    print("  scene updates (s after Run:kB):", " ".join(f"{t:.1f}:{b / 1024:.0f}"
-                                                                       for t, b in r["batch_trace"]))
+                    print(
+                        "  scene updates (s after Run:kB):",
+                        " ".join(f"{t:.1f}:{b / 1024:.0f}" for t, b in r["batch_trace"]),
+                    )
     print(f"\nmedians over {args.runs} runs, {args.planner} x {args.samples}, {args.scene.name}:")
     for name, runs in results.items():
-        med = lambda key: statistics.median(r[key] for r in runs)  # noqa: E731
-        cpu = lambda phase: ", ".join(f"{role} {statistics.median(r[phase].get(role, 0) for r in runs):.0f}%"  # noqa: E731
-                                      for role in ("server", "renderer", "gpu-process", "browser"))
-        print(f"  {name} ({next(v for v in variants if v.name == name).viewport}): server done {med('server_done_s'):.1f} s, "
-              f"first step shown {med('first_step_s'):.1f} s, last scene update {med('last_frame_s'):.1f} s, "
-              f"'done' shown {med('done_shown_s'):.1f} s after Run; steps shown before 'done' "
-              f"{med('steps_before_done'):.0f}; {med('update_kb'):.0f} kB per scene update, "
-              f"{med('scene_updates'):.0f} updates; long frames {med('frame_ms'):.0f} ms; page load "
-              f"{med('loaded_s'):.1f} s\n    CPU idle: {cpu('idle_cpu')}\n    CPU run:  {cpu('run_cpu')}")
+
+        def med(key: str, runs=runs) -> float:
+            return statistics.median(r[key] for r in runs)
+
+        def cpu(phase: str, runs=runs) -> str:
+            return ", ".join(
+                f"{role} {statistics.median(r[phase].get(role, 0) for r in runs):.0f}%"
+                for role in ("server", "renderer", "gpu-process", "browser")
+            )
+
+        print(
+            f"  {name} ({next(v for v in variants if v.name == name).viewport}): "
+            f"server done {med('server_done_s'):.1f} s, "
+            f"first step shown {med('first_step_s'):.1f} s, last scene update {med('last_frame_s'):.1f} s, "
+            f"'done' shown {med('done_shown_s'):.1f} s after Run; steps shown before 'done' "
+            f"{med('steps_before_done'):.0f}; {med('update_kb'):.0f} kB per scene update, "
+            f"{med('scene_updates'):.0f} updates; long frames {med('frame_ms'):.0f} ms; page load "
+            f"{med('loaded_s'):.1f} s\n    CPU idle: {cpu('idle_cpu')}\n    CPU run:  {cpu('run_cpu')}"
+        )
 
 
 def main() -> None:
@@ -242,11 +271,19 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--stream", action="store_true", help="time a run as the browser sees it")
     parser.add_argument("--runs", type=int, default=3, help="--stream: runs per variant")
-    parser.add_argument("--variant", type=Variant.parse, action="append",
-                        help="--stream: NAME=ROOT@WxH, repeatable (default: this checkout, %s)" % SCREENSHOT_VIEWPORT)
+    parser.add_argument(
+        "--variant",
+        type=Variant.parse,
+        action="append",
+        help=f"--stream: NAME=ROOT@WxH, repeatable (default: this checkout, {SCREENSHOT_VIEWPORT})",
+    )
     parser.add_argument("--idle", type=float, default=5.0, help="--stream: s of idle CPU measured before Run")
-    parser.add_argument("--omp", type=int, default=None,
-                        help="--stream: OMP_NUM_THREADS for the app (default: unset, as a user runs it)")
+    parser.add_argument(
+        "--omp",
+        type=int,
+        default=None,
+        help="--stream: OMP_NUM_THREADS for the app (default: unset, as a user runs it)",
+    )
     parser.add_argument("--trace", action="store_true", help="--stream: print when each step showed")
     args = parser.parse_args()
     if args.stream:
@@ -266,7 +303,9 @@ def main() -> None:
         page = open_page(browser, f"http://127.0.0.1:{port}", {"width": 400, "height": 300})
         for repeat in range(args.repeats + 1):  # the first pair only warms up: the page is still loading
             t0 = time.perf_counter()
-            for _step in diffusion_steps(PLANNERS[args.planner], context, options, PRESETS[PLANNERS[args.planner].preset]):
+            for _step in diffusion_steps(
+                PLANNERS[args.planner], context, options, PRESETS[PLANNERS[args.planner].preset]
+            ):
                 pass
             bare_s.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
@@ -281,9 +320,11 @@ def main() -> None:
         browser.close()
     server.stop()
     ratio = statistics.median(app_s) / statistics.median(bare_s)
-    print(f"{args.planner} x {args.samples}: bare median {statistics.median(bare_s):.2f} s, app median "
-          f"{statistics.median(app_s):.2f} s, ratio {ratio:.2f}; scrub latency median "
-          f"{statistics.median(latencies):.1f} ms, max {max(latencies):.1f} ms ({len(latencies)} scrubs)")
+    print(
+        f"{args.planner} x {args.samples}: bare median {statistics.median(bare_s):.2f} s, app median "
+        f"{statistics.median(app_s):.2f} s, ratio {ratio:.2f}; scrub latency median "
+        f"{statistics.median(latencies):.1f} ms, max {max(latencies):.1f} ms ({len(latencies)} scrubs)"
+    )
 
 
 if __name__ == "__main__":

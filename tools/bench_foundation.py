@@ -72,8 +72,10 @@ def main() -> None:
     def fk_only() -> None:
         robot.spheres(q).sum().backward()
 
-    print(f"FK + sphere SDF + backward, 32 x 50 configs, {checker.shapes.count} obstacles, "
-          f"{len(robot.sphere_radii)} spheres: {median_ms(cost_and_grad, args.runs):.2f} ms (median of {args.runs})")
+    print(
+        f"FK + sphere SDF + backward, 32 x 50 configs, {checker.shapes.count} obstacles, "
+        f"{len(robot.sphere_radii)} spheres: {median_ms(cost_and_grad, args.runs):.2f} ms (median of {args.runs})"
+    )
     print(f"  of which FK + spheres + backward: {median_ms(fk_only, args.runs):.2f} ms")
 
     scene = load_scene(ROOT / "scenes" / "dresser.json")
@@ -85,19 +87,28 @@ def main() -> None:
             for row in configs:
                 exact.config_problem(row)
             per_config.append((time.perf_counter() - t) / len(configs) * 1e6)
-    print(f"exact checker (dresser, {len(scene.obstacles)} obstacles): {statistics.median(per_config):.0f} us/config "
-          "(median of 5 x 2000)")
+    print(
+        f"exact checker (dresser, {len(scene.obstacles)} obstacles): {statistics.median(per_config):.0f} us/config "
+        "(median of 5 x 2000)"
+    )
 
     for name in ("dresser", "tabletop", "cubby"):
         scene = load_scene(ROOT / "scenes" / f"{name}.json")
         configs = robot.lower + (robot.upper - robot.lower) * torch.rand(3000, 7, generator=g)
         c = compare_with_exact(scene, robot, configs)
         exact_hit, sphere_hit, exact_self, sphere_self = (
-            c["exact_obstacle"], c["sphere_obstacle"], c["exact_self"], c["sphere_self"])
+            c["exact_obstacle"],
+            c["sphere_obstacle"],
+            c["exact_self"],
+            c["sphere_self"],
+        )
         free = ~exact_hit
-        print(f"{name:9s} obstacles: agree {np.mean(exact_hit == sphere_hit):.1%}, pybullet hits {exact_hit.mean():.1%}, "
-              f"missed by spheres {np.sum(exact_hit & ~sphere_hit)}, false alarms {np.mean(sphere_hit[free]):.1%} of free; "
-              f"self: agree {np.mean(exact_self == sphere_self):.1%}, missed {np.sum(exact_self & ~sphere_self)}")
+        print(
+            f"{name:9s} obstacles: agree {np.mean(exact_hit == sphere_hit):.1%}, pybullet hits {exact_hit.mean():.1%}, "
+            f"missed by spheres {np.sum(exact_hit & ~sphere_hit)}, "
+            f"false alarms {np.mean(sphere_hit[free]):.1%} of free; "
+            f"self: agree {np.mean(exact_self == sphere_self):.1%}, missed {np.sum(exact_self & ~sphere_self)}"
+        )
 
 
 if __name__ == "__main__":

@@ -15,7 +15,8 @@ planner and ``--runs`` seeds per problem: median and p90 of the denoising time (
 
 Then the eager reference (``guide_costs_and_collisions`` + autograd) replayed on the
 recorded steps of one seed of the first ``--reference`` problems, per step, and its
-ratio to the kernel replayed on the same steps. ``--threads`` (default 1) sets torch's threads and the kernel's (``cost_kernel.set_threads``).
+ratio to the kernel replayed on the same steps. ``--threads`` (default 1) sets torch's threads and the
+kernel's (``cost_kernel.set_threads``).
 """
 
 from __future__ import annotations
@@ -63,12 +64,14 @@ class Stopwatch:
 
 def timed_costs(watch: Stopwatch):
     """``guide_costs_and_gradient`` that adds its time to ``watch``: the sampler's costs, timed in place."""
+
     def costs(*args, **kwargs):
         watch.begin()
         try:
             return guide_costs_and_gradient(*args, **kwargs)
         finally:
             watch.end()
+
     return costs
 
 
@@ -121,8 +124,7 @@ def main() -> None:
             contexts.append(Context.build(problem.scene, device=args.device))
         except ProblemError:
             continue
-    print(f"{len(contexts)} valid problems, {args.runs} seeds each, {args.device}, "
-          f"{torch.get_num_threads()} thread(s)")
+    print(f"{len(contexts)} valid problems, {args.runs} seeds each, {args.device}, {torch.get_num_threads()} thread(s)")
     for name in args.planners.split(","):
         planner = PLANNERS[name]
         net = load_model(planner.space, Options(device=args.device)).net
@@ -152,12 +154,16 @@ def main() -> None:
         rest = sum(totals) - unet.total - costs.total
         replayed = 1e3 / max(replayed_steps, 1)  # per replayed step
         batch = len(PRESETS[planner.preset]) * Options().samples
-        line = (f"{name:8s} ({batch} samples): median {statistics.median(totals):.3f} s, p90 {p90(totals):.3f} s "
-                f"over {len(totals)} runs | per step {sum(totals) * per:.2f} ms = UNet {unet.total * per:.2f} "
-                f"+ costs {costs.total * per:.2f} + rest {rest * per:.2f}")
+        line = (
+            f"{name:8s} ({batch} samples): median {statistics.median(totals):.3f} s, p90 {p90(totals):.3f} s "
+            f"over {len(totals)} runs | per step {sum(totals) * per:.2f} ms = UNet {unet.total * per:.2f} "
+            f"+ costs {costs.total * per:.2f} + rest {rest * per:.2f}"
+        )
         if replayed_steps:
-            line += (f" | replayed per step: kernel {kernel_s * replayed:.2f} ms, eager reference "
-                     f"{reference_s * replayed:.2f} ms ({reference_s / kernel_s:.1f}x)")
+            line += (
+                f" | replayed per step: kernel {kernel_s * replayed:.2f} ms, eager reference "
+                f"{reference_s * replayed:.2f} ms ({reference_s / kernel_s:.1f}x)"
+            )
         print(line)
     for context in contexts:
         context.close()

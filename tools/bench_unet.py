@@ -17,6 +17,7 @@ and, per checkpoint, the one-off cost of building the fast path and of a step's 
 from __future__ import annotations
 
 import argparse
+import functools
 import statistics
 import sys
 import time
@@ -44,8 +45,11 @@ def bench(net: torch.nn.Module, fast: FastUNet, batch: int, calls: int) -> tuple
     config = net.config
     x = torch.randn(batch, config.channels, config.length, generator=torch.Generator().manual_seed(0))
     t = torch.full((batch,), STEP)
-    ways = {"reference": lambda: net(x, t), "fast": lambda: fast(x, STEP),
-            "forward(fast=True)": lambda: net(x, t, fast=True)}
+    ways = {
+        "reference": lambda: net(x, t),
+        "fast": lambda: fast(x, STEP),
+        "forward(fast=True)": lambda: net(x, t, fast=True),
+    }
     for f in ways.values():  # warm-up: allocator, oneDNN primitives
         for _ in range(5):
             f()
@@ -70,17 +74,21 @@ def main() -> None:
     for path in args.checkpoints.split(","):
         net, config, _, _ = load_checkpoint(ROOT / path)
         with torch.no_grad():
-            build = milliseconds(lambda: net.inference())
+            build = milliseconds(net.inference)
             fast = net.inference()
             x = torch.zeros(1, config.channels, config.length)
-            first_step = milliseconds(lambda: fast(x, STEP)) - milliseconds(lambda: fast(x, STEP))
-            print(f"{Path(path).stem} ({config.space}, input (B, {config.channels}, {config.length})): "
-                  f"building the fast path {build:.1f} ms, a step's first call +{first_step:.2f} ms")
+            one_step = functools.partial(fast, x, STEP)
+            first_step = milliseconds(one_step) - milliseconds(one_step)
+            print(
+                f"{Path(path).stem} ({config.space}, input (B, {config.channels}, {config.length})): "
+                f"building the fast path {build:.1f} ms, a step's first call +{first_step:.2f} ms"
+            )
             for batch in (int(b) for b in args.batches.split(",")):
                 ms, error = bench(net, fast, batch, args.calls)
                 columns = "  ".join(f"{name} {v:7.2f}" for name, v in ms.items())
-                print(f"  B = {batch:4d}: {columns}  speed-up {ms['reference'] / ms['fast']:.1f}x  "
-                      f"rel. error {error:.1e}")
+                print(
+                    f"  B = {batch:4d}: {columns}  speed-up {ms['reference'] / ms['fast']:.1f}x  rel. error {error:.1e}"
+                )
 
 
 if __name__ == "__main__":

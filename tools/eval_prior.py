@@ -23,9 +23,9 @@ from gpd_viz.collision import ExactChecker  # noqa: E402
 from gpd_viz.diffusion.checkpoint import load_checkpoint  # noqa: E402
 from gpd_viz.diffusion.prior import sample_prior  # noqa: E402
 from gpd_viz.diffusion.sampler import decode  # noqa: E402
-from gpd_viz.smoothing import waypoint_jerk  # noqa: E402
 from gpd_viz.diffusion.schedule import cosine_schedule  # noqa: E402
 from gpd_viz.importers import load_problems  # noqa: E402
+from gpd_viz.smoothing import waypoint_jerk  # noqa: E402
 
 
 def main() -> None:
@@ -46,8 +46,15 @@ def main() -> None:
     for name, problems in sorted(by_set.items()):
         free = total = 0
         for k, p in enumerate(problems[: args.per_family]):
-            x = sample_prior(model, schedule, norm, args.samples, p.scene.start, p.scene.goal.joints,
-                             torch.Generator().manual_seed(k))
+            x = sample_prior(
+                model,
+                schedule,
+                norm,
+                args.samples,
+                p.scene.start,
+                p.scene.goal.joints,
+                torch.Generator().manual_seed(k),
+            )
             paths = decode(x.double(), config.space).numpy()  # (n, H, 7)
             with ExactChecker(p.scene) as checker:
                 free += sum(checker.check_path(q).valid for q in paths)
@@ -56,11 +63,17 @@ def main() -> None:
         rows.append((name, free, total))
         print(f"{name:14s} collision-free samples: {free}/{total} ({free / total:.1%})")
     sample_jerk = np.concatenate(sample_jerk)
-    expert = np.concatenate([waypoint_jerk(np.load(path)["waypoints"].astype(np.float64))
-                             for path in sorted(Path(args.data).glob("shard_*.npz"))[:20]])
+    expert = np.concatenate(
+        [
+            waypoint_jerk(np.load(path)["waypoints"].astype(np.float64))
+            for path in sorted(Path(args.data).glob("shard_*.npz"))[:20]
+        ]
+    )
     print(f"all            collision-free samples: {sum(r[1] for r in rows)}/{sum(r[2] for r in rows)}")
-    print(f"max jerk (rad/s^3, unit duration): {config.space} prior samples median {np.median(sample_jerk):.0f}, "
-          f"expert data median {np.median(expert):.0f}")
+    print(
+        f"max jerk (rad/s^3, unit duration): {config.space} prior samples median {np.median(sample_jerk):.0f}, "
+        f"expert data median {np.median(expert):.0f}"
+    )
     print(f"model: {card['data']['trajectories']} trajectories, {card['steps']} steps, loss {card['final_loss']:.4f}")
 
 

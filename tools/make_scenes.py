@@ -26,8 +26,9 @@ SEEDS = {"dresser": ("dresser", 1), "tabletop": ("tabletop", 2), "cubby": ("cubb
 
 def as_pose_goal(scene: Scene) -> Scene:
     pose = Robot(finger_opening=scene.robot.finger_opening).link_pose(torch.tensor(scene.goal.joints), "panda_hand")
-    goal = PoseGoal(tuple(float(v) for v in pose[:3, 3]),
-                    tuple(float(v) for v in matrix_to_quaternion_xyzw(pose[:3, :3].double())))
+    goal = PoseGoal(
+        tuple(float(v) for v in pose[:3, 3]), tuple(float(v) for v in matrix_to_quaternion_xyzw(pose[:3, :3].double()))
+    )
     return Scene(scene.name, scene.obstacles, scene.start, goal, scene.robot)
 
 

@@ -41,8 +41,13 @@ def plot_anytime(records: list[Record], out: Path, title: str) -> None:
     for planner, share in success_by_budget(records, budgets).items():
         ax.step(budgets, 100 * share, where="post", label=planner)
     problems = len({(r.set, r.problem) for r in records if not r.invalid})
-    ax.set(xscale="log", xlabel="planning-time budget (s, wall clock)", ylabel="solved within budget (%)",
-           ylim=(0, 101), title=f"{title} ({problems} problems)")
+    ax.set(
+        xscale="log",
+        xlabel="planning-time budget (s, wall clock)",
+        ylabel="solved within budget (%)",
+        ylim=(0, 101),
+        title=f"{title} ({problems} problems)",
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()

@@ -31,8 +31,10 @@ from gpd_viz.scene import Scene  # noqa: E402
 from gpd_viz.validity import check_problem  # noqa: E402
 
 MBM = ROOT.parent / "shared" / "benchmarks" / "motionbenchmaker"
-DEFAULT_SETS = (*(ROOT / "scenes" / "heldout" / n for n in ("dresser", "cubby", "merged_cubby", "tabletop")),
-                *(MBM / n for n in ("bookshelf_small_panda", "box_panda", "table_pick_panda")))
+DEFAULT_SETS = (
+    *(ROOT / "scenes" / "heldout" / n for n in ("dresser", "cubby", "merged_cubby", "tabletop")),
+    *(MBM / n for n in ("bookshelf_small_panda", "box_panda", "table_pick_panda")),
+)
 BUNDLED = tuple(ROOT / "scenes" / f"{n}.json" for n in ("dresser", "cubby", "tabletop", "cubby_holding"))
 
 
@@ -77,9 +79,12 @@ def false_alarms(scene: Scene, robot: Robot, goal) -> list[Contact]:
     """The contacts the spheres see at the pinned ends (start, resolved goal) of a problem pybullet passes."""
     checker = SphereChecker(scene, robot)
     q = torch.tensor(np.array([scene.start, goal]), dtype=robot.dtype)
-    return [Contact(end, kind, depth, what)
-            for end, found in zip(("start", "goal"), deepest_contacts(checker, q))
-            for kind, (depth, what) in found.items() if depth > 0]
+    return [
+        Contact(end, kind, depth, what)
+        for end, found in zip(("start", "goal"), deepest_contacts(checker, q))
+        for kind, (depth, what) in found.items()
+        if depth > 0
+    ]
 
 
 class _Robots:
@@ -119,26 +124,31 @@ def main() -> None:
     args = parser.parse_args()
     robots = _Robots()
     worst: tuple[float, str] = (0.0, "none")
-    print(f"{'set':22s} {'valid':>5s} {'flagged':>7s} {'obstacle':>8s} {'self':>4s} {'starts':>6s} {'goals':>5s} "
-          f"{'deepest (mm)':>12s}")
+    print(
+        f"{'set':22s} {'valid':>5s} {'flagged':>7s} {'obstacle':>8s} {'self':>4s} {'starts':>6s} {'goals':>5s} "
+        f"{'deepest (mm)':>12s}"
+    )
     for path in args.sets:
         if not path.exists():
             print(f"{path}: not found, skipped")
             continue
         judged, flagged = survey(path, args.count, robots)
 
-        def problems(kind: str | None = None, end: str | None = None) -> int:
+        def problems(kind: str | None = None, end: str | None = None, flagged=flagged) -> int:
             return len({name for name, c in flagged if kind in (None, c.kind) and end in (None, c.end)})
 
         deepest = max((c.depth for _, c in flagged), default=0.0)
         name = path.stem if path.is_file() else path.name
-        print(f"{name:22s} {judged:5d} {problems():7d} {problems('obstacle'):8d} {problems('self'):4d} "
-              f"{problems(end='start'):6d} {problems(end='goal'):5d} {deepest * 1000:12.2f}")
-        for problem, c in sorted(flagged, key=lambda f: -f[1].depth)[:args.show]:
+        print(
+            f"{name:22s} {judged:5d} {problems():7d} {problems('obstacle'):8d} {problems('self'):4d} "
+            f"{problems(end='start'):6d} {problems(end='goal'):5d} {deepest * 1000:12.2f}"
+        )
+        for problem, c in sorted(flagged, key=lambda f: -f[1].depth)[: args.show]:
             print(f"    {problem} {c.end}: {c.depth * 1000:.2f} mm, {c.kind}: {c.what}")
             if c.depth > worst[0]:
                 worst = (c.depth, f"{problem} {c.end}, {c.kind}: {c.what}")
     print(f"worst: {worst[0] * 1000:.2f} mm, {worst[1]}")
+
 
 if __name__ == "__main__":
     main()

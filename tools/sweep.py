@@ -16,9 +16,10 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from plot_bench import pyplot  # noqa: E402
+
 from gpd_viz import cli  # noqa: E402
 from gpd_viz.bench import read_records, wilson  # noqa: E402
-from plot_bench import pyplot  # noqa: E402
 
 LABELS = {"steps": "diffusion steps T (respaced)", "samples": "samples per guide"}
 
@@ -41,8 +42,13 @@ def plot_sweep(param: str, values: list[int], files: list[Path], out: Path, titl
                 lo.append(ys[-1] - 100 * low)
                 hi.append(100 * high - ys[-1])
         ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label=planner)
-    ax.set(xscale="log", xlabel=LABELS[param], ylabel="success (%), Wilson 95% interval", ylim=(0, 105),
-           title=f"{title} ({problems} problems)")
+    ax.set(
+        xscale="log",
+        xlabel=LABELS[param],
+        ylabel="success (%), Wilson 95% interval",
+        ylim=(0, 105),
+        title=f"{title} ({problems} problems)",
+    )
     ax.set_xticks(values, [str(v) for v in values])
     ax.minorticks_off()
     ax.grid(True, alpha=0.3)
@@ -71,8 +77,20 @@ def main() -> int:
     if not args.plot_only:
         for v, f in zip(values, files):
             flag = "--steps" if args.param == "steps" else "--samples"
-            common = ["bench", "--problems", *args.problems, "--planners", args.planners, "--workers",
-                      str(args.workers), "--json", str(f), flag, str(v), "-q"]
+            common = [
+                "bench",
+                "--problems",
+                *args.problems,
+                "--planners",
+                args.planners,
+                "--workers",
+                str(args.workers),
+                "--json",
+                str(f),
+                flag,
+                str(v),
+                "-q",
+            ]
             code = cli.main(common + (["--limit", str(args.limit)] if args.limit else []))
             if code != 0:
                 return code

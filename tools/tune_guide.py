@@ -40,7 +40,7 @@ def main() -> None:
         by_family.setdefault(problem.set, []).append(problem)
     results: dict[str, list[tuple[bool, float]]] = {label: [] for label, _, _ in runs}
     for family in sorted(by_family):
-        for k, problem in enumerate(by_family[family][args.first:args.last]):
+        for k, problem in enumerate(by_family[family][args.first : args.last]):
             seed = 100 + k
             with Context.build(problem.scene, "cpu", seed) as context:
                 for label, planner, scale in runs:
@@ -50,8 +50,10 @@ def main() -> None:
             print(problem.name, {label: r[-1][0] for label, r in results.items()}, flush=True)
     for label, rows in results.items():
         jerks = [j for ok, j in rows if ok]
-        print(f"{label}: success {sum(ok for ok, _ in rows)}/{len(rows)}, "
-              f"median jerk {np.median(jerks) if jerks else float('nan'):.0f} rad/s^3")
+        print(
+            f"{label}: success {sum(ok for ok, _ in rows)}/{len(rows)}, "
+            f"median jerk {np.median(jerks) if jerks else float('nan'):.0f} rad/s^3"
+        )
 
 
 if __name__ == "__main__":

@@ -39,12 +39,20 @@ def max_jerk(alpha: np.ndarray) -> float:
     return float(np.abs(jerk).max())
 
 
-def expert_trajectory(checker: ExactChecker, spheres: SphereChecker, start, goal, time_limit: float = 2.0,
-                      seed: int | None = None, degree: int = bernstein.DEGREE) -> Expert:
+def expert_trajectory(
+    checker: ExactChecker,
+    spheres: SphereChecker,
+    start,
+    goal,
+    time_limit: float = 2.0,
+    seed: int | None = None,
+    degree: int = bernstein.DEGREE,
+) -> Expert:
     """Plan from start to goal and turn the path into an accepted polynomial, or say why not."""
     # The raw path only guides the fit, and the fit is judged densely: plan at a coarse step.
-    result = plan(checker, start, goal, time_limit=time_limit, seed=seed, resolution=PLAN_RESOLUTION,
-                  simplify_limit=0.2)
+    result = plan(
+        checker, start, goal, time_limit=time_limit, seed=seed, resolution=PLAN_RESOLUTION, simplify_limit=0.2
+    )
     if not result.solved:
         return Expert(None, None, "plan_failed")
     fit = fit_path(checker, spheres, result.path, degree)

@@ -44,8 +44,10 @@ class GenConfig:
 
         unknown = [f for f in self.families if f not in FAMILIES]
         if unknown or not self.families:
-            raise ValueError(f"--families: unknown family {', '.join(unknown) or '(none given)'}; "
-                             f"expected some of {', '.join(FAMILIES)}")
+            raise ValueError(
+                f"--families: unknown family {', '.join(unknown) or '(none given)'}; "
+                f"expected some of {', '.join(FAMILIES)}"
+            )
         for name in ("scenes", "problems_per_scene", "shard_size"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"--{name.replace('_', '-')}: must be positive, got {getattr(self, name)}")
@@ -73,12 +75,19 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
     family = config.families[scene_index % len(config.families)]
     obstacles, targets = family_scene(family, rng)
     robot = Robot(finger_opening=config.finger_opening)
-    scene = Scene(f"{family}_{scene_index}", tuple(obstacles), (0.0,) * 7, JointGoal((0.0,) * 7),
-                  RobotSetup(None, config.finger_opening))
+    scene = Scene(
+        f"{family}_{scene_index}",
+        tuple(obstacles),
+        (0.0,) * 7,
+        JointGoal((0.0,) * 7),
+        RobotSetup(None, config.finger_opening),
+    )
     with ExactChecker(scene, robot) as checker:
         spheres = SphereChecker(scene, robot)
         tasks = task_configs(targets, checker, rng, count=config.problems_per_scene + 1)
-        homes = [q for q in (neutral(rng) for _ in range(config.problems_per_scene)) if checker.config_problem(q) is None]
+        homes = [
+            q for q in (neutral(rng) for _ in range(config.problems_per_scene)) if checker.config_problem(q) is None
+        ]
         if len(tasks) < 2:
             stats["scene_without_tasks"] += 1
             return
@@ -87,8 +96,9 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
             i, j = rng.choice(len(tasks), size=2, replace=False)
             home = homes[k % len(homes)] if homes else None
             start, goal = endpoints(kind, tasks[i], tasks[j], home)
-            expert = expert_trajectory(checker, spheres, start, goal, time_limit=config.time_limit,
-                                       seed=int(rng.integers(2**31 - 1)))
+            expert = expert_trajectory(
+                checker, spheres, start, goal, time_limit=config.time_limit, seed=int(rng.integers(2**31 - 1))
+            )
             if not np.isnan(expert.fit_error):
                 fit_errors.append(expert.fit_error)
             stats[expert.rejection or "accepted"] += 1
@@ -120,14 +130,16 @@ def make_shard(config: GenConfig, index: int, out: Path) -> dict:
     stats_out = dict(stats, seconds=time.perf_counter() - t0)
     path = shard_path(out, index)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp,
-             alpha=np.array(alphas, dtype=np.float32).reshape(-1, 7, 8),
-             waypoints=np.array(waypoints, dtype=np.float32).reshape(-1, 50, 7),
-             scene_id=np.array(scene_ids, dtype=np.int64),
-             kind=np.array(kinds, dtype=str),
-             scenes=np.array(json.dumps(scenes)),
-             stats=np.array(json.dumps(stats_out)),
-             fit_errors=np.array(fit_errors, dtype=np.float32))
+    np.savez(
+        tmp,
+        alpha=np.array(alphas, dtype=np.float32).reshape(-1, 7, 8),
+        waypoints=np.array(waypoints, dtype=np.float32).reshape(-1, 50, 7),
+        scene_id=np.array(scene_ids, dtype=np.int64),
+        kind=np.array(kinds, dtype=str),
+        scenes=np.array(json.dumps(scenes)),
+        stats=np.array(json.dumps(stats_out)),
+        fit_errors=np.array(fit_errors, dtype=np.float32),
+    )
     os.replace(tmp, path)
     return stats_out
 
@@ -153,8 +165,10 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
         # `scenes` may grow between runs: finished shards stay valid
         diff = sorted(k for k in wanted["config"] if k != "scenes" and old.get(k) != wanted["config"][k])
         if existing.get("format") != FORMAT or diff:
-            raise ValueError(f"{out} holds a data set made with other options ({', '.join(diff) or 'format'} "
-                             "differ); resume with the same options or choose another --out")
+            raise ValueError(
+                f"{out} holds a data set made with other options ({', '.join(diff) or 'format'} "
+                "differ); resume with the same options or choose another --out"
+            )
     meta.write_text(json.dumps(wanted, indent=2) + "\n")
     for stale in out.glob("*.tmp.npz"):  # a shard that was being written when a job died
         stale.unlink()
@@ -193,8 +207,12 @@ def _run_ray(config: GenConfig, out: Path, pending: list[int], address: str):
         import ray
     except ImportError:
         raise ValueError("--ray-address: Ray is not installed; pip install 'gpd_viz[ray]'") from None
-    ray.init(address=None if address == "local" else address, ignore_reinit_error=True,
-             log_to_driver=False, include_dashboard=False)
+    ray.init(
+        address=None if address == "local" else address,
+        ignore_reinit_error=True,
+        log_to_driver=False,
+        include_dashboard=False,
+    )
     remote = ray.remote(num_cpus=1)(make_shard)
     refs = [remote.remote(config, k, out) for k in pending]
     while refs:
@@ -202,8 +220,9 @@ def _run_ray(config: GenConfig, out: Path, pending: list[int], address: str):
         yield ray.get(done[0])
 
 
-def run(config: GenConfig, out: str | Path, workers: int = 1, ray_address: str | None = None,
-        progress: bool = True) -> dict:
+def run(
+    config: GenConfig, out: str | Path, workers: int = 1, ray_address: str | None = None, progress: bool = True
+) -> dict:
     """Make every missing shard; returns the totals over the whole data set."""
     from tqdm import tqdm
 
@@ -212,8 +231,14 @@ def run(config: GenConfig, out: str | Path, workers: int = 1, ray_address: str |
     out = Path(out)
     pending = prepare(config, out)
     results = _run_ray(config, out, pending, ray_address) if ray_address else _run_local(config, out, pending, workers)
-    bar = tqdm(total=config.shards, initial=config.shards - len(pending), unit="shard", disable=not progress,
-               desc="datagen", dynamic_ncols=True)
+    bar = tqdm(
+        total=config.shards,
+        initial=config.shards - len(pending),
+        unit="shard",
+        disable=not progress,
+        desc="datagen",
+        dynamic_ncols=True,
+    )
     accepted, t0 = 0, time.perf_counter()
     with bar:
         for stats in results:

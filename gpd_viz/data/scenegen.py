@@ -75,8 +75,9 @@ def tabletop(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacl
         surfaces.append((-0.4, near + depth * 0.5, min(y0, y1), max(y0, y1)))
     obstacles: list[Obstacle] = []
     for k, (x0, x1, y0, y1) in enumerate(surfaces):
-        obstacles.append(_box(f"table{k}", ((x0 + x1) / 2, (y0 + y1) / 2, height - thickness / 2),
-                              (x1 - x0, y1 - y0, thickness)))
+        obstacles.append(
+            _box(f"table{k}", ((x0 + x1) / 2, (y0 + y1) / 2, height - thickness / 2), (x1 - x0, y1 - y0, thickness))
+        )
     footprints: list[tuple[float, float, float]] = []  # x, y, radius of each object on the table
     spacing, tallest = (0.12, 0.45) if hard else (0.18, 0.35)
     for k in range(rng.integers(*((15, 26) if hard else (3, 15)))):
@@ -90,8 +91,15 @@ def tabletop(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacl
             continue
         if rng.random() < 0.3:
             radius, h = rng.uniform(0.05, 0.15), rng.uniform(0.05, tallest)
-            obstacles.append(Cylinder(f"object{k}", (float(x), float(y), float(height + h / 2)),
-                                      (0.0, 0.0, 0.0, 1.0), float(radius), float(h)))
+            obstacles.append(
+                Cylinder(
+                    f"object{k}",
+                    (float(x), float(y), float(height + h / 2)),
+                    (0.0, 0.0, 0.0, 1.0),
+                    float(radius),
+                    float(h),
+                )
+            )
             footprints.append((x, y, radius))
         else:
             sx, sy, sz = rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.15), rng.uniform(0.05, tallest)
@@ -182,12 +190,16 @@ def dresser(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle
     yaw = rng.uniform(-np.pi / 3, np.pi / 3)  # direction of the dresser from the robot
     t = 0.02
     # Dresser frame: x from its front (toward the robot) to its back, y along its width.
-    parts = [("top", (depth / 2, 0.0, height - t / 2), (depth, width, t)),
-             ("left", (depth / 2, width / 2 - t / 2, height / 2), (depth, t, height)),
-             ("right", (depth / 2, -width / 2 + t / 2, height / 2), (depth, t, height)),
-             ("back", (depth - t / 2, 0.0, height / 2), (t, width, height))]
+    parts = [
+        ("top", (depth / 2, 0.0, height - t / 2), (depth, width, t)),
+        ("left", (depth / 2, width / 2 - t / 2, height / 2), (depth, t, height)),
+        ("right", (depth / 2, -width / 2 + t / 2, height / 2), (depth, t, height)),
+        ("back", (depth - t / 2, 0.0, height / 2), (t, width, height)),
+    ]
     cells = _split(rng, -width / 2 + t, width / 2 - t, 0.0, height - t, 0.3)
-    open_cells = set(rng.choice(len(cells), size=min(len(cells), rng.integers(2 if hard else 1, 3)), replace=False).tolist())
+    open_cells = set(
+        rng.choice(len(cells), size=min(len(cells), rng.integers(2 if hard else 1, 3)), replace=False).tolist()
+    )
     drawers_open = []
     for k, (y0, y1, z0, z1) in enumerate(cells):
         gap = 0.005
@@ -206,8 +218,9 @@ def dresser(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle
             (f"drawer{k}_left", (x0 + d / 2, y1 - gap - wall / 2, wz), (d, wall, wall_h)),
             (f"drawer{k}_right", (x0 + d / 2, y0 + gap + wall / 2, wz), (d, wall, wall_h)),
         ]
-        drawers_open.append((x0 + wall, x0 + min(d, out + 0.05) - wall, y0 + gap + wall, y1 - gap - wall,
-                             z0 + gap + wall))
+        drawers_open.append(
+            (x0 + wall, x0 + min(d, out + 0.05) - wall, y0 + gap + wall, y1 - gap - wall, z0 + gap + wall)
+        )
     # Dresser frame to world: x points away from the robot along `yaw`, front at `distance`.
     rot = _rz(yaw)
     origin = rot @ np.array([distance, 0.0, 0.0])
@@ -223,8 +236,9 @@ def dresser(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle
         if x1 - x0 < 0.06 or y1 - y0 < 0.1:
             continue
         p = (rng.uniform(x0 + 0.03, x1 - 0.03), rng.uniform(y0 + 0.04, y1 - 0.04), z_floor + rng.uniform(0.01, 0.1))
-        targets.append(Target(to_world(p) + np.array([0.0, 0.0, 0.105]), _down(rng.uniform(-np.pi, np.pi)),
-                              int(region)))
+        targets.append(
+            Target(to_world(p) + np.array([0.0, 0.0, 0.105]), _down(rng.uniform(-np.pi, np.pi)), int(region))
+        )
     return obstacles, targets
 
 
@@ -247,8 +261,9 @@ def neutral(rng: np.random.Generator) -> tuple[float, ...]:
     return tuple(float(v) for v in np.array(READY) + rng.uniform(0.0, 0.25, 7))
 
 
-def task_configs(targets: list[Target], checker: ExactChecker, rng: np.random.Generator,
-                 count: int, seeds_per_target: int = 12) -> list[tuple[float, ...]]:
+def task_configs(
+    targets: list[Target], checker: ExactChecker, rng: np.random.Generator, count: int, seeds_per_target: int = 12
+) -> list[tuple[float, ...]]:
     """Collision-free IK solutions (nearest the ready pose) for up to ``count`` targets.
 
     All targets are solved in one IK batch; solutions are then judged by the exact checker.
@@ -283,20 +298,22 @@ def endpoints(kind: str, task_a, task_b, home) -> tuple:
     return {"task_task": (task_a, task_b), "neutral_task": (home, task_a), "task_neutral": (task_a, home)}[kind]
 
 
-def tasks_in_two_regions(targets: list[Target], checker: ExactChecker,
-                         rng: np.random.Generator) -> list[tuple[float, ...]]:
+def tasks_in_two_regions(
+    targets: list[Target], checker: ExactChecker, rng: np.random.Generator
+) -> list[tuple[float, ...]]:
     """Two task configurations from two different regions (in random order of region pairs), or []."""
     regions = rng.permutation(sorted({t.region for t in targets}))
     for i, a in enumerate(regions):
-        for b in regions[i + 1:]:
+        for b in regions[i + 1 :]:
             pair = [task_configs([t for t in targets if t.region == r], checker, rng, 1) for r in (a, b)]
             if all(pair):
                 return [pair[0][0], pair[1][0]]
     return []
 
 
-def make_problem(family: str, seed: int, name: str | None = None,
-                 finger_opening: float = 0.04, max_tries: int = 20) -> Scene:
+def make_problem(
+    family: str, seed: int, name: str | None = None, finger_opening: float = 0.04, max_tries: int = 20
+) -> Scene:
     """One scene of ``family`` with a valid start and goal, deterministic in ``seed``.
 
     Hard families' problems are task-to-task between two regions (:func:`tasks_in_two_regions`).
@@ -305,8 +322,9 @@ def make_problem(family: str, seed: int, name: str | None = None,
     robot = Robot(finger_opening=finger_opening)
     for _ in range(max_tries):
         obstacles, targets = family_scene(family, rng)
-        scene = Scene(name or f"{family}_{seed}", tuple(obstacles), READY, JointGoal(READY),
-                      RobotSetup(None, finger_opening))
+        scene = Scene(
+            name or f"{family}_{seed}", tuple(obstacles), READY, JointGoal(READY), RobotSetup(None, finger_opening)
+        )
         with ExactChecker(scene, robot) as checker:
             if family in HARD_FAMILIES:
                 kind, tasks = "task_task", tasks_in_two_regions(targets, checker, rng)

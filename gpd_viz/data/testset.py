@@ -42,15 +42,27 @@ def _attempt(family: str, k: int, attempt: int, time_limit: float, planner: str,
     with ExactChecker(scene) as checker:
         result = plan(checker, scene.start, scene.goal.joints, time_limit=time_limit, planner=planner, seed=seed)
         ok = result.solved and checker.check_path(result.path).valid
-    meta = {"family": family, "seed": seed, "solvable": bool(ok), "solvable_by": f"{planner} {time_limit:g} s",
-            "proof_time_s": round(result.time_s, 3)}
+    meta = {
+        "family": family,
+        "seed": seed,
+        "solvable": bool(ok),
+        "solvable_by": f"{planner} {time_limit:g} s",
+        "proof_time_s": round(result.time_s, 3),
+    }
     if attempt:
         meta["attempt"] = attempt
     return Scene(scene.name, scene.obstacles, scene.start, scene.goal, scene.robot, meta=meta)
 
 
-def make_test_set(out: str | Path, per_family: int = 100, families=FAMILIES, time_limit: float = 5.0,
-                  progress: bool = True, planner: str = "rrt-connect", solvable_only: bool = False) -> dict[str, int]:
+def make_test_set(
+    out: str | Path,
+    per_family: int = 100,
+    families=FAMILIES,
+    time_limit: float = 5.0,
+    progress: bool = True,
+    planner: str = "rrt-connect",
+    solvable_only: bool = False,
+) -> dict[str, int]:
     """Write ``out/<family>/<family>_NNNN.json``; skips files already there (so a rerun resumes).
 
     Returns the known-solvable count per family.

@@ -7,8 +7,23 @@ from .prior import PriorStep, denoise_step, fix_endpoints, prior_steps, sample_p
 from .schedule import Schedule, cosine_schedule
 
 __all__ = [
-    "SPACES", "ModelConfig", "Normalisation", "PriorStep", "Schedule", "TemporalUNet", "TrainingData",
-    "cosine_schedule", "default_config", "denoise_step", "fix_endpoints", "load_checkpoint", "load_dataset",
-    "load_training_arrays", "parameter_count", "prior_steps", "sample_prior", "save_checkpoint",
+    "SPACES",
+    "ModelConfig",
+    "Normalisation",
+    "PriorStep",
+    "Schedule",
+    "TemporalUNet",
+    "TrainingData",
+    "cosine_schedule",
+    "default_config",
+    "denoise_step",
+    "fix_endpoints",
+    "load_checkpoint",
+    "load_dataset",
+    "load_training_arrays",
+    "parameter_count",
+    "prior_steps",
+    "sample_prior",
+    "save_checkpoint",
     "write_model_card",
 ]

@@ -25,8 +25,13 @@ FORMAT = "gpd_viz.checkpoint/1"
 TRAIN_STATE_FORMAT = "gpd_viz.train_state/1"  # the resumable .state file written by training
 
 
-def save_checkpoint(path: str | Path, ema_state_dict: dict[str, torch.Tensor], config: ModelConfig,
-                    normalisation: Normalisation, card: dict) -> Path:
+def save_checkpoint(
+    path: str | Path,
+    ema_state_dict: dict[str, torch.Tensor],
+    config: ModelConfig,
+    normalisation: Normalisation,
+    card: dict,
+) -> Path:
     """Write the checkpoint atomically (a killed job never leaves half a file at ``path``)."""
     checkpoint = {
         "format": FORMAT,
@@ -64,8 +69,10 @@ def read_torch_file(path: str | Path, what: str) -> dict:
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for damaged files
-        raise ValueError(f"{path}: not a readable torch {what} (corrupt, truncated or not a torch file: "
-                         f"{str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+        raise ValueError(
+            f"{path}: not a readable torch {what} (corrupt, truncated or not a torch file: "
+            f"{str(e).splitlines()[0] if str(e) else type(e).__name__})"
+        ) from None
     if not isinstance(obj, dict):
         raise ValueError(f"{path}: not a gpd_viz {what} (holds a {type(obj).__name__}, not a dict)")
     return obj
@@ -76,8 +83,9 @@ def read_checkpoint(path: str | Path) -> dict:
     obj = read_torch_file(path, "checkpoint")
     tag = obj.get("format")
     if tag == TRAIN_STATE_FORMAT:
-        raise ValueError(f"{path}: this is a training state (for resuming), not a checkpoint; "
-                         f"load the checkpoint written beside it")
+        raise ValueError(
+            f"{path}: this is a training state (for resuming), not a checkpoint; load the checkpoint written beside it"
+        )
     if tag != FORMAT:
         raise ValueError(f"{path}: wrong format tag {tag!r}, expected {FORMAT!r}")
     missing = [k for k in ("config", "ema_state_dict", "normalisation", "card") if k not in obj]
@@ -86,8 +94,9 @@ def read_checkpoint(path: str | Path) -> dict:
     return obj
 
 
-def load_checkpoint(path: str | Path, device: torch.device | str = "cpu", expected_space: str | None = None
-                    ) -> tuple[TemporalUNet, ModelConfig, Normalisation, dict]:
+def load_checkpoint(
+    path: str | Path, device: torch.device | str = "cpu", expected_space: str | None = None
+) -> tuple[TemporalUNet, ModelConfig, Normalisation, dict]:
     """(model in eval mode with the EMA weights on ``device``, config, normalisation, card)."""
     obj = read_checkpoint(path)
     try:
@@ -98,8 +107,9 @@ def load_checkpoint(path: str | Path, device: torch.device | str = "cpu", expect
     if expected_space is not None and config.space != expected_space:
         raise ValueError(f"{path}: the model is for the {config.space.value!r} space, expected {str(expected_space)!r}")
     if normalisation.low.shape != (config.channels,):
-        raise ValueError(f"{path}: normalisation has {normalisation.low.shape[0]} joints, "
-                         f"config has channels={config.channels}")
+        raise ValueError(
+            f"{path}: normalisation has {normalisation.low.shape[0]} joints, config has channels={config.channels}"
+        )
     model = TemporalUNet(config)
     _check_weights(path, model, obj["ema_state_dict"])
     model.load_state_dict(obj["ema_state_dict"])
@@ -111,12 +121,16 @@ def _check_weights(path, model: TemporalUNet, state: dict) -> None:
     expected = model.state_dict()
     problems = [f"missing {k}" for k in expected if k not in state]
     problems += [f"unexpected {k}" for k in state if k not in expected]
-    problems += [f"{k} has shape {tuple(state[k].shape)} in the file, {tuple(v.shape)} for the config"
-                 for k, v in expected.items() if k in state and state[k].shape != v.shape]
+    problems += [
+        f"{k} has shape {tuple(state[k].shape)} in the file, {tuple(v.shape)} for the config"
+        for k, v in expected.items()
+        if k in state and state[k].shape != v.shape
+    ]
     if problems:
         more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
-        raise ValueError(f"{path}: config {model.config.to_dict()} does not match the weights: "
-                         + "; ".join(problems[:3]) + more)
+        raise ValueError(
+            f"{path}: config {model.config.to_dict()} does not match the weights: " + "; ".join(problems[:3]) + more
+        )
 
 
 def write_model_card(checkpoint_path: str | Path) -> Path:

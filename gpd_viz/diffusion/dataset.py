@@ -73,8 +73,9 @@ class Normalisation:
         low = torch.as_tensor(d["low"], dtype=torch.float32)
         high = torch.as_tensor(d["high"], dtype=torch.float32)
         if low.shape != high.shape or low.ndim != 1 or not bool((high > low).all()):
-            raise ValueError(f"bad normalisation: low {d['low']} and high {d['high']} must be "
-                             f"equal-length lists with high > low")
+            raise ValueError(
+                f"bad normalisation: low {d['low']} and high {d['high']} must be equal-length lists with high > low"
+            )
         return cls(low, high)
 
 
@@ -123,8 +124,9 @@ def load_dataset(directory: str | Path, space: str) -> TrainingData:
         raise ValueError(f"{directory}: the shards hold no trajectories")
     inner = config.get("config")
     families = config.get("families", inner.get("families", []) if isinstance(inner, dict) else [])
-    return TrainingData(x, int(np.unique(np.concatenate(scene_ids)).size), [str(f) for f in families],
-                        str(directory), config)
+    return TrainingData(
+        x, int(np.unique(np.concatenate(scene_ids)).size), [str(f) for f in families], str(directory), config
+    )
 
 
 def load_training_arrays(directory: str | Path, space: str) -> torch.Tensor:
@@ -146,10 +148,17 @@ def _read_shard(path: Path) -> dict[str, np.ndarray]:
         raise ValueError(f"{path}: missing arrays {missing}")
     alpha, waypoints, scene_id = arrays["alpha"], arrays["waypoints"], arrays["scene_id"]
     n = scene_id.shape[0] if scene_id.ndim == 1 else -1
-    if not (alpha.ndim == 3 and alpha.shape[:2] == (n, 7) and waypoints.ndim == 3
-            and waypoints.shape[0] == n and waypoints.shape[2] == 7):
-        raise ValueError(f"{path}: expected alpha (N, 7, c+1), waypoints (N, H, 7), scene_id (N,); got "
-                         f"{alpha.shape}, {waypoints.shape}, {scene_id.shape}")
+    if not (
+        alpha.ndim == 3
+        and alpha.shape[:2] == (n, 7)
+        and waypoints.ndim == 3
+        and waypoints.shape[0] == n
+        and waypoints.shape[2] == 7
+    ):
+        raise ValueError(
+            f"{path}: expected alpha (N, 7, c+1), waypoints (N, H, 7), scene_id (N,); got "
+            f"{alpha.shape}, {waypoints.shape}, {scene_id.shape}"
+        )
     if not (np.isfinite(alpha).all() and np.isfinite(waypoints).all()):
         raise ValueError(f"{path}: alpha or waypoints contain NaN or inf")
     return arrays

@@ -78,8 +78,10 @@ class ModelConfig:
         if not self.mults or min(self.mults) < 1:
             problems.append(f"mults must be positive integers, got {list(self.mults)}")
         elif any(self.base * m % self.groups for m in self.mults):
-            problems.append(f"groups={self.groups} must divide base * mult for every mult "
-                            f"(base={self.base}, mults={list(self.mults)})")
+            problems.append(
+                f"groups={self.groups} must divide base * mult for every mult "
+                f"(base={self.base}, mults={list(self.mults)})"
+            )
         if self.time_dim < 2 or self.time_dim % 2:
             problems.append(f"time_dim must be even and >= 2, got {self.time_dim}")
         if self.kernel_size < 1 or self.kernel_size % 2 == 0:
@@ -153,8 +155,9 @@ class Conv1dBlock(nn.Sequential):
     """Conv1d -> GroupNorm -> Mish, length preserved."""
 
     def __init__(self, c_in: int, c_out: int, kernel_size: int, groups: int):
-        super().__init__(nn.Conv1d(c_in, c_out, kernel_size, padding=kernel_size // 2),
-                         nn.GroupNorm(groups, c_out), Mish())
+        super().__init__(
+            nn.Conv1d(c_in, c_out, kernel_size, padding=kernel_size // 2), nn.GroupNorm(groups, c_out), Mish()
+        )
 
 
 class ResidualTemporalBlock(nn.Module):
@@ -189,28 +192,38 @@ class TemporalUNet(nn.Module):
         self.padded_length = -(-config.length // multiple) * multiple
 
         # e(t) -> Linear -> Mish -> Linear -> Mish; the final Mish is the per-block one, hoisted.
-        self.time_mlp = nn.Sequential(SinusoidalEmbedding(td), nn.Linear(td, 4 * td), Mish(),
-                                      nn.Linear(4 * td, td), Mish())
+        self.time_mlp = nn.Sequential(
+            SinusoidalEmbedding(td), nn.Linear(td, 4 * td), Mish(), nn.Linear(4 * td, td), Mish()
+        )
         self.downs = nn.ModuleList()
         c_prev = c
         for i, w in enumerate(widths):
             last = i == levels - 1
-            self.downs.append(nn.ModuleList([
-                ResidualTemporalBlock(c_prev, w, td, k, g),
-                ResidualTemporalBlock(w, w, td, k, g),
-                nn.Identity() if last else nn.Conv1d(w, w, 3, stride=2, padding=1),
-            ]))
+            self.downs.append(
+                nn.ModuleList(
+                    [
+                        ResidualTemporalBlock(c_prev, w, td, k, g),
+                        ResidualTemporalBlock(w, w, td, k, g),
+                        nn.Identity() if last else nn.Conv1d(w, w, 3, stride=2, padding=1),
+                    ]
+                )
+            )
             c_prev = w
-        self.mid = nn.ModuleList([ResidualTemporalBlock(c_prev, c_prev, td, k, g),
-                                  ResidualTemporalBlock(c_prev, c_prev, td, k, g)])
+        self.mid = nn.ModuleList(
+            [ResidualTemporalBlock(c_prev, c_prev, td, k, g), ResidualTemporalBlock(c_prev, c_prev, td, k, g)]
+        )
         self.ups = nn.ModuleList()
         for i in reversed(range(levels)):  # level i joins its skip, then goes up to level i - 1
             w_out = widths[max(i - 1, 0)]
-            self.ups.append(nn.ModuleList([
-                ResidualTemporalBlock(2 * widths[i], w_out, td, k, g),
-                ResidualTemporalBlock(w_out, w_out, td, k, g),
-                nn.ConvTranspose1d(w_out, w_out, 4, stride=2, padding=1) if i > 0 else nn.Identity(),
-            ]))
+            self.ups.append(
+                nn.ModuleList(
+                    [
+                        ResidualTemporalBlock(2 * widths[i], w_out, td, k, g),
+                        ResidualTemporalBlock(w_out, w_out, td, k, g),
+                        nn.ConvTranspose1d(w_out, w_out, 4, stride=2, padding=1) if i > 0 else nn.Identity(),
+                    ]
+                )
+            )
         self.final = nn.Sequential(Conv1dBlock(widths[0], widths[0], k, g), nn.Conv1d(widths[0], c, 1))
         self._fast: FastUNet | None = None  # inference()'s cache; a plain attribute, so not in state_dict
 
@@ -275,8 +288,9 @@ UNROLL_MAX = 1 << 16  # most entries of a conv's unrolled matrix (256 KB of floa
 
 def _without_bias(conv: nn.Conv1d | nn.ConvTranspose1d, x: torch.Tensor) -> torch.Tensor:
     if isinstance(conv, nn.ConvTranspose1d):
-        return F.conv_transpose1d(x, conv.weight, None, conv.stride, conv.padding, conv.output_padding,
-                                  conv.groups, conv.dilation)
+        return F.conv_transpose1d(
+            x, conv.weight, None, conv.stride, conv.padding, conv.output_padding, conv.groups, conv.dilation
+        )
     return F.conv1d(x, conv.weight, None, conv.stride, conv.padding, conv.dilation, conv.groups)
 
 

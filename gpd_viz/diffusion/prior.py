@@ -36,9 +36,15 @@ class PriorStep:
 
 
 @torch.no_grad()
-def denoise_step(model: TemporalUNet, schedule: Schedule, x_t: torch.Tensor, t: int,
-                 generator: torch.Generator | None = None, guidance: torch.Tensor | None = None,
-                 clip_x0: bool = True) -> torch.Tensor:
+def denoise_step(
+    model: TemporalUNet,
+    schedule: Schedule,
+    x_t: torch.Tensor,
+    t: int,
+    generator: torch.Generator | None = None,
+    guidance: torch.Tensor | None = None,
+    clip_x0: bool = True,
+) -> torch.Tensor:
     """One reverse step x_t -> x_{t-1} for normalised x_t (..., C, L); guidance is added to the mean."""
     flat = x_t.reshape(-1, *x_t.shape[-2:])  # (B, C, L): the model takes one batch dim
     steps = schedule.model_steps[t].to(x_t.device).expand(flat.shape[0])  # the trained index (respacing)
@@ -63,21 +69,30 @@ def fix_endpoints(x: torch.Tensor, start: torch.Tensor, goal: torch.Tensor) -> t
     return x
 
 
-def prior_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normalisation, n: int,
-                start: torch.Tensor, goal: torch.Tensor,
-                generator: torch.Generator | None = None) -> Iterator[PriorStep]:
+def prior_steps(
+    model: TemporalUNet,
+    schedule: Schedule,
+    normalisation: Normalisation,
+    n: int,
+    start: torch.Tensor,
+    goal: torch.Tensor,
+    generator: torch.Generator | None = None,
+) -> Iterator[PriorStep]:
     """Yield the T steps of unguided sampling of n trajectories from start to goal (radians, (7,) or (n, 7))."""
     config = model.config
     if int(schedule.model_steps[-1]) != config.T - 1:  # a respaced schedule also ends at T - 1
-        raise ValueError(f"the schedule has {schedule.steps} steps but the model was trained with T = {config.T} "
-                         f"(sample in fewer steps with schedule.respaced)")
+        raise ValueError(
+            f"the schedule has {schedule.steps} steps but the model was trained with T = {config.T} "
+            f"(sample in fewer steps with schedule.respaced)"
+        )
     device = next(model.parameters()).device
     start = torch.as_tensor(start, dtype=torch.float32, device=device)
     goal = torch.as_tensor(goal, dtype=torch.float32, device=device)
     for name, q in (("start", start), ("goal", goal)):
         if q.shape not in ((config.channels,), (n, config.channels)):
-            raise ValueError(f"{name} must have shape ({config.channels},) or ({n}, {config.channels}), "
-                             f"got {tuple(q.shape)}")
+            raise ValueError(
+                f"{name} must have shape ({config.channels},) or ({n}, {config.channels}), got {tuple(q.shape)}"
+            )
     # As (C, 1) columns, since the normalisation broadcasts along positions.
     start_n = normalisation.normalise(start[..., None])[..., 0]
     goal_n = normalisation.normalise(goal[..., None])[..., 0]
@@ -90,9 +105,15 @@ def prior_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normalis
         yield PriorStep(t, fix_endpoints(normalisation.denormalise(x), start, goal))
 
 
-def sample_prior(model: TemporalUNet, schedule: Schedule, normalisation: Normalisation, n: int,
-                 start: torch.Tensor, goal: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+def sample_prior(
+    model: TemporalUNet,
+    schedule: Schedule,
+    normalisation: Normalisation,
+    n: int,
+    start: torch.Tensor,
+    goal: torch.Tensor,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """n unguided samples (n, 7, L) in radians: control points for "polynomial", waypoints for "waypoint"."""
-    for step in prior_steps(model, schedule, normalisation, n, start, goal, generator):
-        pass
-    return step.x
+    *_, last = prior_steps(model, schedule, normalisation, n, start, goal, generator)
+    return last.x

@@ -42,8 +42,16 @@ class Step:
     ``colliding``), so a sink that keeps only the last steps pays for no others.
     """
 
-    def __init__(self, t: int, x: torch.Tensor, q: torch.Tensor, grad: torch.Tensor, update: torch.Tensor,
-                 evaluate: Callable[[], tuple[dict[str, torch.Tensor], torch.Tensor]], space: Space):
+    def __init__(
+        self,
+        t: int,
+        x: torch.Tensor,
+        q: torch.Tensor,
+        grad: torch.Tensor,
+        update: torch.Tensor,
+        evaluate: Callable[[], tuple[dict[str, torch.Tensor], torch.Tensor]],
+        space: Space,
+    ):
         self.t = t  # T .. 0; the record at t holds the state x_t
         self.space = space  # the model's: what x holds
         self.x = x  # (G, N, 7, L) radians: control points (polynomial) or waypoints (waypoint)
@@ -91,9 +99,18 @@ def decode_gradient(grad_q: torch.Tensor, space: Space | str, length: int) -> to
     return grad @ bernstein.basis(length - 1, grad.shape[-1], grad.dtype, grad.device).T
 
 
-def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normalisation, checker: SphereChecker,
-                 guides: tuple[Guide, ...], n: int, start, goal, generator: torch.Generator | None = None,
-                 guidance: bool = True) -> Iterator[Step]:
+def guided_steps(
+    model: TemporalUNet,
+    schedule: Schedule,
+    normalisation: Normalisation,
+    checker: SphereChecker,
+    guides: tuple[Guide, ...],
+    n: int,
+    start,
+    goal,
+    generator: torch.Generator | None = None,
+    guidance: bool = True,
+) -> Iterator[Step]:
     """Yield T + 1 :class:`Step` records of guided sampling from start to goal (7 joints each)."""
     space = model.config.space
     device = next(model.parameters()).device
@@ -112,8 +129,9 @@ def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normali
 
     # (T, G, 1, 1, 1): every step's guide scales, made once rather than one small tensor per step.
     # Guides' start steps are trained timesteps, also under a respaced schedule.
-    weights = torch.tensor([[gd.weight(int(t)) for gd in guides] for t in schedule.model_steps.tolist()],
-                           device=device)[..., None, None, None]
+    weights = torch.tensor(
+        [[gd.weight(int(t)) for gd in guides] for t in schedule.model_steps.tolist()], device=device
+    )[..., None, None, None]
 
     def evaluate(x_n: torch.Tensor, with_grad: bool):
         """x_t in radians, its waypoints, the gradient (with_grad) and a function giving the costs."""
@@ -133,8 +151,9 @@ def guided_steps(model: TemporalUNet, schedule: Schedule, normalisation: Normali
             grad_n = grad * scale  # chain rule: x_rad = scale * x_n + offset
             norm = grad_n.flatten(-2).norm(dim=-1)[..., None, None].clamp_min(1e-9)
             update = -lam * grad_n / norm  # normalised units: each guide's step has size lambda
-        yield Step(t + 1, x_rad, q, zeros if grad is None else grad, zeros if update is None else update * scale,
-                   costs, space)
+        yield Step(
+            t + 1, x_rad, q, zeros if grad is None else grad, zeros if update is None else update * scale, costs, space
+        )
         x = fix_endpoints(denoise_step(model, schedule, x, t, generator, guidance=update), start_n, goal_n)
         if not torch.isfinite(x).all():
             bad = (~torch.isfinite(x)).flatten(1).any(-1).nonzero()[:, 0].tolist()

@@ -69,8 +69,9 @@ class Schedule:
         """Invert q_sample for x_0: x_0 = x_t / sqrt(alpha_bar_t) - sqrt(1 / alpha_bar_t - 1) eps."""
         return _at(self.sqrt_recip_alphas_cumprod, t, x_t) * x_t - _at(self.sqrt_recipm1_alphas_cumprod, t, x_t) * eps
 
-    def posterior(self, x0: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor | int
-                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    def posterior(
+        self, x0: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor | int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean (like x_t) and variance (broadcastable to x_t) of q(x_{t-1} | x_t, x_0)."""
         mean = _at(self.posterior_mean_coef_x0, t, x_t) * x0 + _at(self.posterior_mean_coef_xt, t, x_t) * x_t
         return mean, _at(self.posterior_variance, t, x_t)
@@ -80,8 +81,7 @@ class Schedule:
         return torch.exp(0.5 * _at(self.posterior_log_variance_clipped, t, x_t))
 
 
-def cosine_schedule(steps: int = DEFAULT_STEPS, s: float = 0.008,
-                    device: torch.device | str | None = None) -> Schedule:
+def cosine_schedule(steps: int = DEFAULT_STEPS, s: float = 0.008, device: torch.device | str | None = None) -> Schedule:
     """The cosine schedule of Nichol & Dhariwal (Diffuser's ``cosine_beta_schedule``)."""
     if steps < 1:
         raise ValueError(f"diffusion steps T must be >= 1, got {steps}")
@@ -103,8 +103,9 @@ def respaced(schedule: Schedule, steps: int) -> Schedule:
     return from_betas(betas, schedule.betas.device, schedule.model_steps.cpu()[keep])
 
 
-def from_betas(betas: torch.Tensor, device: torch.device | str | None = None,
-               model_steps: torch.Tensor | None = None) -> Schedule:
+def from_betas(
+    betas: torch.Tensor, device: torch.device | str | None = None, model_steps: torch.Tensor | None = None
+) -> Schedule:
     """Derive every coefficient from betas (T,), in float64, returned as float32."""
     betas = betas.to(torch.float64)
     alphas = 1 - betas
@@ -125,8 +126,9 @@ def from_betas(betas: torch.Tensor, device: torch.device | str | None = None,
         posterior_log_variance_clipped=var.clamp_min(1e-20).log(),  # var[0] = 0
     )
     steps = torch.arange(len(betas)) if model_steps is None else model_steps.long()
-    return Schedule(**{name: v.to(dtype=torch.float32, device=device) for name, v in values.items()},
-                    model_steps=steps.to(device))
+    return Schedule(
+        **{name: v.to(dtype=torch.float32, device=device) for name, v in values.items()}, model_steps=steps.to(device)
+    )
 
 
 def _at(coef: torch.Tensor, t: torch.Tensor | int, x: torch.Tensor) -> torch.Tensor:

@@ -55,10 +55,21 @@ class TrainResult:
     seconds: float  # wall time of this run (not of earlier runs)
 
 
-def train(config: ModelConfig, data_dir: str | Path, out_path: str | Path, steps: int = 100_000,
-          batch_size: int = 256, lr: float = 3e-4, device: str = "auto", seed: int = 0,
-          save_every: int = 1000, ema_decay: float = 0.995, weight_decay: float = 1e-4,
-          resume: bool = True, quiet: bool = False) -> TrainResult:
+def train(
+    config: ModelConfig,
+    data_dir: str | Path,
+    out_path: str | Path,
+    steps: int = 100_000,
+    batch_size: int = 256,
+    lr: float = 3e-4,
+    device: str = "auto",
+    seed: int = 0,
+    save_every: int = 1000,
+    ema_decay: float = 0.995,
+    weight_decay: float = 1e-4,
+    resume: bool = True,
+    quiet: bool = False,
+) -> TrainResult:
     """Train to ``steps`` total steps, resuming from ``out_path``.state when it exists and ``resume``."""
     for name, value, low in (("steps", steps, 1), ("batch_size", batch_size, 1), ("save_every", save_every, 1)):
         if value < low:
@@ -74,8 +85,10 @@ def train(config: ModelConfig, data_dir: str | Path, out_path: str | Path, steps
 
     data = load_dataset(data_dir, config.space)
     if data.x.shape[1:] != (config.channels, config.length):
-        raise ValueError(f"{data_dir}: the {config.space} data are (N, {data.x.shape[1]}, {data.x.shape[2]}) "
-                         f"but the model config expects (N, {config.channels}, {config.length})")
+        raise ValueError(
+            f"{data_dir}: the {config.space} data are (N, {data.x.shape[1]}, {data.x.shape[2]}) "
+            f"but the model config expects (N, {config.channels}, {config.length})"
+        )
     rank, world, owns_group = _init_distributed(device)
     try:
         dev = _device(device, rank if world > 1 else None)
@@ -92,22 +105,47 @@ def train(config: ModelConfig, data_dir: str | Path, out_path: str | Path, steps
         for group in optimiser.param_groups:  # a resumed run may change the learning rate
             group["lr"] = lr
         x = normalisation.normalise(data.x).to(dev)  # (N, 7, L) in [-1, 1]
-        net = DistributedDataParallel(model, device_ids=[dev.index] if dev.type == "cuda" else None) \
-            if world > 1 else model
+        net = (
+            DistributedDataParallel(model, device_ids=[dev.index] if dev.type == "cuda" else None)
+            if world > 1
+            else model
+        )
 
         def save():
             if rank != 0:
                 return
             seconds = seconds_before + time.perf_counter() - started
-            card = _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, world,
-                         _command(config, data.path, out_path, steps, batch_size, lr, seed, save_every, world),
-                         seconds, str(dev))
+            card = _card(
+                data,
+                config,
+                model,
+                step,
+                losses,
+                batch_size,
+                lr,
+                seed,
+                ema_decay,
+                world,
+                _command(config, data.path, out_path, steps, batch_size, lr, seed, save_every, world),
+                seconds,
+                str(dev),
+            )
             save_checkpoint(out_path, ema.state_dict(), config, normalisation, card)
-            atomic_save({"format": TRAIN_STATE_FORMAT, "config": config.to_dict(), "seed": seed, "step": step,
-                         "model": model.state_dict(), "ema": ema.state_dict(), "optimiser": optimiser.state_dict(),
-                         "normalisation": normalisation.to_dict(), "seconds": seconds,
-                         "losses": torch.tensor(losses, dtype=torch.float64)},  # float64: exact on resume
-                        state_path)
+            atomic_save(
+                {
+                    "format": TRAIN_STATE_FORMAT,
+                    "config": config.to_dict(),
+                    "seed": seed,
+                    "step": step,
+                    "model": model.state_dict(),
+                    "ema": ema.state_dict(),
+                    "optimiser": optimiser.state_dict(),
+                    "normalisation": normalisation.to_dict(),
+                    "seconds": seconds,
+                    "losses": torch.tensor(losses, dtype=torch.float64),
+                },  # float64: exact on resume
+                state_path,
+            )
 
         generator = torch.Generator(device=dev)
         started, first_step = time.perf_counter(), step
@@ -133,8 +171,9 @@ def train(config: ModelConfig, data_dir: str | Path, out_path: str | Path, steps
             dist.destroy_process_group()
 
 
-def _train_step(net, schedule, x: torch.Tensor, batch_size: int, generator: torch.Generator,
-                optimiser: torch.optim.Optimizer) -> float:
+def _train_step(
+    net, schedule, x: torch.Tensor, batch_size: int, generator: torch.Generator, optimiser: torch.optim.Optimizer
+) -> float:
     dev = x.device
     idx = torch.randint(x.shape[0], (batch_size,), generator=generator, device=dev)
     x0 = x[idx]  # (B, 7, L)
@@ -168,17 +207,24 @@ def _load_state(path: Path, config: ModelConfig, seed: int, model, ema, optimise
         raise ValueError(f"{path}: wrong format tag {state.get('format')!r}, expected {TRAIN_STATE_FORMAT!r}")
     differ = sorted(k for k, v in config.to_dict().items() if state["config"].get(k) != v)
     if differ:
-        raise ValueError(f"{path}: was trained with another model config ({', '.join(differ)} differ: "
-                         f"{ {k: state['config'].get(k) for k in differ} }); use the same options, "
-                         f"another --out, or --fresh to start over")
+        raise ValueError(
+            f"{path}: was trained with another model config ({', '.join(differ)} differ: "
+            f"{ {k: state['config'].get(k) for k in differ} }); use the same options, "
+            f"another --out, or --fresh to start over"
+        )
     if state["seed"] != seed:
-        raise ValueError(f"{path}: was trained with --seed {state['seed']}, not {seed}; "
-                         f"use the same seed or --fresh to start over")
+        raise ValueError(
+            f"{path}: was trained with --seed {state['seed']}, not {seed}; use the same seed or --fresh to start over"
+        )
     model.load_state_dict(state["model"])
     ema.load_state_dict(state["ema"])
     optimiser.load_state_dict(state["optimiser"])
-    return (Normalisation.from_dict(state["normalisation"]), int(state["step"]), state["losses"].tolist(),
-            float(state.get("seconds", 0.0)))
+    return (
+        Normalisation.from_dict(state["normalisation"]),
+        int(state["step"]),
+        state["losses"].tolist(),
+        float(state.get("seconds", 0.0)),
+    )
 
 
 def _init_distributed(device: str) -> tuple[int, int, bool]:
@@ -194,7 +240,7 @@ def _init_distributed(device: str) -> tuple[int, int, bool]:
 
 
 def _device(device: str, rank: int | None) -> torch.device:
-    """"auto" is CUDA when available; under DDP each process takes the GPU of its LOCAL_RANK."""
+    """ "auto" is CUDA when available; under DDP each process takes the GPU of its LOCAL_RANK."""
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     try:
@@ -215,19 +261,29 @@ def _device(device: str, rank: int | None) -> torch.device:
 def _progress(total: int, initial: int, disable: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, desc="train", unit="step", disable=disable or None,
-                file=sys.stderr, dynamic_ncols=True)
+    return tqdm(
+        total=total,
+        initial=initial,
+        desc="train",
+        unit="step",
+        disable=disable or None,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
 
 
-def _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, world, command, seconds,
-          device) -> dict:
+def _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, world, command, seconds, device) -> dict:
     epochs = step * batch_size * world / max(int(data.x.shape[0]), 1)
     return {
         "train_seconds": seconds,  # all runs of a resumed training together
         "epoch_seconds": seconds / epochs if epochs else None,
         "device": device,
-        "data": {"trajectories": int(data.x.shape[0]), "scenes": data.scenes, "families": data.families,
-                 "path": data.path},
+        "data": {
+            "trajectories": int(data.x.shape[0]),
+            "scenes": data.scenes,
+            "families": data.families,
+            "path": data.path,
+        },
         "steps": step,
         "final_loss": float(np.mean(losses[-LOSS_WINDOW:])),
         "date": datetime.date.today().isoformat(),
@@ -244,13 +300,36 @@ def _card(data, config, model, step, losses, batch_size, lr, seed, ema_decay, wo
 
 def _command(config, data_path, out_path, steps, batch_size, lr, seed, save_every, world) -> str:
     """The command line that reproduces this run."""
-    launcher = ["torchrun", f"--nproc-per-node={world}", "-m", "gpd_viz"] if world > 1 else \
-        ["python", "-m", "gpd_viz"]
-    args = [*launcher, "train", str(data_path), "--out", str(out_path), "--space", config.space,
-            "--steps", str(steps), "--batch-size", str(batch_size), "--lr", str(lr), "--seed", str(seed),
-            "--save-every", str(save_every), "--base", str(config.base),
-            "--mults", ",".join(map(str, config.mults)), "--time-dim", str(config.time_dim),
-            "--kernel-size", str(config.kernel_size), "--diffusion-steps", str(config.T)]
+    launcher = ["torchrun", f"--nproc-per-node={world}", "-m", "gpd_viz"] if world > 1 else ["python", "-m", "gpd_viz"]
+    args = [
+        *launcher,
+        "train",
+        str(data_path),
+        "--out",
+        str(out_path),
+        "--space",
+        config.space,
+        "--steps",
+        str(steps),
+        "--batch-size",
+        str(batch_size),
+        "--lr",
+        str(lr),
+        "--seed",
+        str(seed),
+        "--save-every",
+        str(save_every),
+        "--base",
+        str(config.base),
+        "--mults",
+        ",".join(map(str, config.mults)),
+        "--time-dim",
+        str(config.time_dim),
+        "--kernel-size",
+        str(config.kernel_size),
+        "--diffusion-steps",
+        str(config.T),
+    ]
     return shlex.join(args)
 
 
@@ -260,14 +339,20 @@ def _command(config, data_path, out_path, steps, batch_size, lr, seed, save_ever
 def register(commands) -> None:
     """Add ``train`` to an argparse subparsers object (``python -m gpd_viz train ...``)."""
     p = commands.add_parser(
-        "train", help="train the diffusion prior on a generated data set",
+        "train",
+        help="train the diffusion prior on a generated data set",
         description="Train the DDPM prior (temporal UNet, EMA weights) on the shards of a data set folder. "
-                    "Writes OUT (the checkpoint), OUT.state (for resuming: run the same command again) "
-                    "and a model card OUT with .md. Data-parallel under torchrun.")
+        "Writes OUT (the checkpoint), OUT.state (for resuming: run the same command again) "
+        "and a model card OUT with .md. Data-parallel under torchrun.",
+    )
     p.add_argument("data", metavar="DATA_DIR", help="folder with dataset.json and shard_*.npz")
     p.add_argument("--out", help="checkpoint file to write (default checkpoints/prior_SPACE.pt)")
-    p.add_argument("--space", choices=list(SPACES), default="polynomial",
-                   help="polynomial: 8 control points (GPD); waypoint: 50 waypoints (MPD-style baseline)")
+    p.add_argument(
+        "--space",
+        choices=list(SPACES),
+        default="polynomial",
+        help="polynomial: 8 control points (GPD); waypoint: 50 waypoints (MPD-style baseline)",
+    )
     p.add_argument("--steps", type=int, default=100_000, help="total training steps")
     p.add_argument("--batch-size", type=int, default=256, help="per process")
     p.add_argument("--lr", type=float, default=3e-4)
@@ -285,28 +370,46 @@ def register(commands) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> ModelConfig:
-    overrides = {name: value for name, value in (("base", args.base), ("time_dim", args.time_dim),
-                                                 ("kernel_size", args.kernel_size), ("T", args.diffusion_steps))
-                 if value is not None}
+    overrides = {
+        name: value
+        for name, value in (
+            ("base", args.base),
+            ("time_dim", args.time_dim),
+            ("kernel_size", args.kernel_size),
+            ("T", args.diffusion_steps),
+        )
+        if value is not None
+    }
     if args.mults is not None:
         try:
             overrides["mults"] = tuple(int(m) for m in args.mults.split(","))
         except ValueError:
-            raise ValueError(f"--mults: expected comma-separated integers such as 1,2,4, got {args.mults!r}") \
-                from None
+            raise ValueError(f"--mults: expected comma-separated integers such as 1,2,4, got {args.mults!r}") from None
     return replace(default_config(args.space), **overrides)
 
 
 def _run(args: argparse.Namespace) -> int:
     try:
         out = args.out or f"checkpoints/prior_{args.space}.pt"
-        result = train(config_from_args(args), args.data, out, steps=args.steps, batch_size=args.batch_size,
-                       lr=args.lr, device=args.device, seed=args.seed, save_every=args.save_every,
-                       resume=not args.fresh, quiet=args.quiet)
+        result = train(
+            config_from_args(args),
+            args.data,
+            out,
+            steps=args.steps,
+            batch_size=args.batch_size,
+            lr=args.lr,
+            device=args.device,
+            seed=args.seed,
+            save_every=args.save_every,
+            resume=not args.fresh,
+            quiet=args.quiet,
+        )
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     if result.card is not None:
-        print(f"wrote {result.checkpoint} (step {result.step}, loss {np.mean(result.losses[-LOSS_WINDOW:]):.4f}) "
-              f"and {result.card}")
+        print(
+            f"wrote {result.checkpoint} (step {result.step}, loss {np.mean(result.losses[-LOSS_WINDOW:]):.4f}) "
+            f"and {result.card}"
+        )
     return EXIT_OK

@@ -42,7 +42,24 @@ def get_planner(name: str) -> Planner:
 
 
 __all__ = [
-    "CHECKPOINTS", "DEFAULT_CHECKPOINTS", "PLANNERS", "SELECTION_GUIDE", "STITCH_LAST_STEPS", "Context",
-    "DiffusionPlanner", "Model", "Options", "Plan", "Planner", "ProblemError", "checkpoint_paths", "diffusion_steps",
-    "gaussian_polynomials", "get_planner", "load_model", "selection_cost", "stitch_candidates", "stitch_stream",
+    "CHECKPOINTS",
+    "DEFAULT_CHECKPOINTS",
+    "PLANNERS",
+    "SELECTION_GUIDE",
+    "STITCH_LAST_STEPS",
+    "Context",
+    "DiffusionPlanner",
+    "Model",
+    "Options",
+    "Plan",
+    "Planner",
+    "ProblemError",
+    "checkpoint_paths",
+    "diffusion_steps",
+    "gaussian_polynomials",
+    "get_planner",
+    "load_model",
+    "selection_cost",
+    "stitch_candidates",
+    "stitch_stream",
 ]

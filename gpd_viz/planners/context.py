@@ -38,8 +38,14 @@ class Context:
         if not report.valid:
             exact.close()
             raise ProblemError("; ".join(report.messages()))
-        return cls(scene, robot, exact, SphereChecker(scene, robot), np.asarray(scene.start, dtype=np.float64),
-                   np.asarray(report.goal, dtype=np.float64))
+        return cls(
+            scene,
+            robot,
+            exact,
+            SphereChecker(scene, robot),
+            np.asarray(scene.start, dtype=np.float64),
+            np.asarray(report.goal, dtype=np.float64),
+        )
 
     def close(self) -> None:
         self.exact.close()

@@ -43,12 +43,19 @@ class DiffusionPlanner(Planner):
             return Plan(path, denoise, 0.0, time.perf_counter() - t0)
         candidates, final = stitch_candidates(kept)
         result, stitch_s = stitch(context, candidates, options, final)
-        return Plan(result.final if result.success else None, denoise, stitch_s, time.perf_counter() - t0,
-                    result.failure, result)
+        return Plan(
+            result.final if result.success else None,
+            denoise,
+            stitch_s,
+            time.perf_counter() - t0,
+            result.failure,
+            result,
+        )
 
 
-def diffusion_steps(planner: Planner, context: Context, options: Options = Options(),
-                    guides: tuple[Guide, ...] | None = None) -> Iterator[Step]:
+def diffusion_steps(
+    planner: Planner, context: Context, options: Options = Options(), guides: tuple[Guide, ...] | None = None
+) -> Iterator[Step]:
     """The step stream of a diffusion planner (T + 1 :class:`Step` records); the app and recorder consume it."""
     if not isinstance(planner, DiffusionPlanner):
         raise ValueError(f"planner {planner.name!r} is not a diffusion planner")
@@ -57,8 +64,18 @@ def diffusion_steps(planner: Planner, context: Context, options: Options = Optio
     guides = tuple(dataclasses.replace(g, scale=g.scale * options.scale) for g in guides)
     generator = torch.Generator(device=options.device).manual_seed(options.seed)
     schedule = model.schedule if options.steps is None else respaced(model.schedule, options.steps)
-    return guided_steps(model.net, schedule, model.normalisation, context.spheres, guides, options.samples,
-                        context.start, context.goal, generator, guidance=planner.guidance)
+    return guided_steps(
+        model.net,
+        schedule,
+        model.normalisation,
+        context.spheres,
+        guides,
+        options.samples,
+        context.start,
+        context.goal,
+        generator,
+        guidance=planner.guidance,
+    )
 
 
 PLANNERS = (

@@ -13,8 +13,15 @@ from .context import Context
 from .stitch import stitch
 
 
-def gaussian_polynomials(start: torch.Tensor, goal: torch.Tensor, n: int, std: float, lower: torch.Tensor,
-                         upper: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+def gaussian_polynomials(
+    start: torch.Tensor,
+    goal: torch.Tensor,
+    n: int,
+    std: float,
+    lower: torch.Tensor,
+    upper: torch.Tensor,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """n polynomials (n, 7, L): the straight line start -> goal plus N(0, std^2) on the interior points, in limits."""
     s = torch.linspace(0, 1, bernstein.DEGREE + 1, dtype=start.dtype, device=start.device)
     line = start[:, None] + (goal - start)[:, None] * s  # (7, L)
@@ -33,13 +40,20 @@ class GaussianStitching(Planner):
         start = torch.as_tensor(context.start, dtype=robot.dtype, device=robot.device)
         goal = torch.as_tensor(context.goal, dtype=robot.dtype, device=robot.device)
         generator = torch.Generator(device=robot.device).manual_seed(options.seed)
-        alpha = gaussian_polynomials(start, goal, options.gaussian_samples, options.gaussian_std, robot.lower,
-                                     robot.upper, generator)
+        alpha = gaussian_polynomials(
+            start, goal, options.gaussian_samples, options.gaussian_std, robot.lower, robot.upper, generator
+        )
         q = bernstein.decode(alpha).transpose(-1, -2)
         sample_s = time.perf_counter() - t0
         result, stitch_s = stitch(context, q, options)
-        return Plan(result.final if result.success else None, sample_s, stitch_s, time.perf_counter() - t0,
-                    result.failure, result)
+        return Plan(
+            result.final if result.success else None,
+            sample_s,
+            stitch_s,
+            time.perf_counter() - t0,
+            result.failure,
+            result,
+        )
 
 
 PLANNERS = (GaussianStitching("gs", "stitching over 1000 Gaussian-sampled polynomials"),)

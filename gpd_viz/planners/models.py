@@ -13,8 +13,10 @@ from ..diffusion.schedule import Schedule, cosine_schedule
 from .base import Options
 
 CHECKPOINTS = Path(__file__).resolve().parents[2] / "checkpoints"
-DEFAULT_CHECKPOINTS = {Space.POLYNOMIAL: CHECKPOINTS / "gpd_panda.pt",
-                       Space.WAYPOINT: CHECKPOINTS / "waypoint_panda.pt"}
+DEFAULT_CHECKPOINTS = {
+    Space.POLYNOMIAL: CHECKPOINTS / "gpd_panda.pt",
+    Space.WAYPOINT: CHECKPOINTS / "waypoint_panda.pt",
+}
 
 
 def checkpoint_paths(polynomial: str | Path | None = None, waypoint: str | Path | None = None) -> dict[Space, Path]:

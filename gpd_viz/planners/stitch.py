@@ -32,8 +32,9 @@ def stitch_candidates(steps: list[Step]) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.cat([s.q.flatten(0, 1) for s in kept]), final
 
 
-def stitch_stream(context: Context, candidates: torch.Tensor, options: Options = Options(),
-                  final: torch.Tensor | None = None) -> Generator[object, None, StitchResult]:
+def stitch_stream(
+    context: Context, candidates: torch.Tensor, options: Options = Options(), final: torch.Tensor | None = None
+) -> Generator[object, None, StitchResult]:
     """The stitching records (window checks, attempts, segments) over candidates (M, H, 7), ranked by
     :func:`selection_cost`; the generator returns the :class:`StitchResult`.
 
@@ -44,12 +45,19 @@ def stitch_stream(context: Context, candidates: torch.Tensor, options: Options =
     if final is not None:
         costs = torch.where(final.to(costs.device), costs, costs.max() + 1 + costs)
     costs = costs.cpu().numpy()
-    return stitch_steps(context.exact, candidates.double().cpu().numpy(), costs, seed=options.seed,
-                        time_limit=options.stitch_time, spheres=context.spheres if options.smooth else None)
+    return stitch_steps(
+        context.exact,
+        candidates.double().cpu().numpy(),
+        costs,
+        seed=options.seed,
+        time_limit=options.stitch_time,
+        spheres=context.spheres if options.smooth else None,
+    )
 
 
-def stitch(context: Context, candidates: torch.Tensor, options: Options,
-           final: torch.Tensor | None = None) -> tuple[StitchResult, float]:
+def stitch(
+    context: Context, candidates: torch.Tensor, options: Options, final: torch.Tensor | None = None
+) -> tuple[StitchResult, float]:
     """:func:`stitch_stream` run to the end: the result and the time it took (s)."""
     t0 = time.perf_counter()
     result = run_to_end(stitch_stream(context, candidates, options, final))

@@ -75,9 +75,11 @@ def status_markdown(prepared: PreparedScene, label: str) -> str:
     scene = prepared.scene
     kinds = Counter(type(obstacle).__name__.lower() for obstacle in scene.obstacles)
     breakdown = ", ".join(f"{kind}: {n}" for kind, n in kinds.items())
-    lines = [f"**Scene:** {scene.name} (`{label}`)",
-             f"**Obstacles:** {len(scene.obstacles)}" + (f" ({breakdown})" if breakdown else ""),
-             f"**Start:** {_format_joints(scene.start)}"]
+    lines = [
+        f"**Scene:** {scene.name} (`{label}`)",
+        f"**Obstacles:** {len(scene.obstacles)}" + (f" ({breakdown})" if breakdown else ""),
+        f"**Start:** {_format_joints(scene.start)}",
+    ]
     if isinstance(scene.goal, JointGoal):
         lines.append(f"**Goal:** joints {_format_joints(scene.goal.joints)} (green ghost)")
     else:
@@ -92,15 +94,22 @@ def status_markdown(prepared: PreparedScene, label: str) -> str:
 
 
 def error_markdown(error: SceneError, label: str, showing: Scene) -> str:
-    return (f"**Could not load `{label}`**  \n`{error}`  \n\n"
-            f"Still showing **{showing.name}**.")
+    return f"**Could not load `{label}`**  \n`{error}`  \n\nStill showing **{showing.name}**."
 
 
 class App:
     """The GUI panel and the drawn scene of one server."""
 
-    def __init__(self, server: viser.ViserServer, choices: dict[str, Path], label: str, prepared: PreparedScene,
-                 options: Options = Options(), steps: int = 64, planner: str = "gpd"):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        choices: dict[str, Path],
+        label: str,
+        prepared: PreparedScene,
+        options: Options = Options(),
+        steps: int = 64,
+        planner: str = "gpd",
+    ):
         self._server = server
         self._choices = choices
         self._device = options.device
@@ -129,8 +138,8 @@ class App:
             try:
                 prepared = prepare(load_scene(self._choices[label]), self._device)
             except SceneError as e:
-                self._loop.call(lambda: setattr(self._status, "content",
-                                                error_markdown(e, label, self._prepared.scene)))
+                text = error_markdown(e, label, self._prepared.scene)
+                self._loop.call(lambda: setattr(self._status, "content", text))
                 return
             self._loop.call(lambda: self._switch(prepared, label))
 
@@ -155,8 +164,9 @@ class App:
         # viser's default camera sits far away and shows the Panda tiny.
         self._loop.post(lambda: self._frame(client))
         # The newest camera state of a client is all that counts.
-        client.camera.on_update(lambda camera: self._loop.post(lambda: self._reframe(camera),
-                                                               key=("camera", client.client_id)))
+        client.camera.on_update(
+            lambda camera: self._loop.post(lambda: self._reframe(camera), key=("camera", client.client_id))
+        )
 
     def _reframe(self, camera: viser.CameraHandle) -> None:
         # A tab reports its canvas before the docked panel takes its share, and windows get
@@ -172,8 +182,10 @@ class App:
 
     def _frame(self, client: viser.ClientHandle) -> None:
         frame_camera(client.camera, self._prepared)
-        self._framed[client.client_id] = ((client.camera.image_width, client.camera.image_height),
-                                          client.camera.position.copy())
+        self._framed[client.client_id] = (
+            (client.camera.image_width, client.camera.image_height),
+            client.camera.position.copy(),
+        )
 
 
 def model_steps(options: Options) -> int:
@@ -184,8 +196,14 @@ def model_steps(options: Options) -> int:
         raise StartupError(f"checkpoint: {e}") from None
 
 
-def main(scene_path: Path, host: str = "127.0.0.1", port: int = 8080, scenes_dir: Path = Path("scenes"),
-         options: Options = Options(), planner: str = "gpd") -> int:
+def main(
+    scene_path: Path,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    scenes_dir: Path = Path("scenes"),
+    options: Options = Options(),
+    planner: str = "gpd",
+) -> int:
     """Serve the scene until interrupted; returns the exit status."""
     try:
         prepared = prepare(load_scene(scene_path), options.device)

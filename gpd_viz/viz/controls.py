@@ -1,6 +1,6 @@
 """The run panel: planner options, the buttons, the step and waypoint sliders, the readout.
 
-Only widgets live here; :class:`~gpd_viz.viz.app.App` wires them to the planner. Guide
+Only widgets live here; :class:`~gpd_viz.viz.run_panel.RunPanel` wires them to the planner. Guide
 check boxes depend on the planner's preset (run folder) and on the run being shown
 (arrow folder), so both sets are rebuilt when those change.
 """
@@ -17,29 +17,36 @@ from ..planners import PLANNERS
 from . import APP_PLANNERS
 from .run_view import GUIDE_COLOR_NAMES, guide_color
 
+
 def _hex(rgb: tuple[int, int, int]) -> str:
     return "#" + "".join(f"{v:02x}" for v in rgb)
 
 
 class Controls:
-    def __init__(self, server: viser.ViserServer, steps: int, planner: str, samples: int, seed: int,
-                 initial_steps: int):
+    def __init__(
+        self, server: viser.ViserServer, steps: int, planner: str, samples: int, seed: int, initial_steps: int
+    ):
         gui = server.gui
         self._gui = gui
         with gui.add_folder("Run"):
             self.planner = gui.add_dropdown("Planner", APP_PLANNERS, initial_value=planner)
             self.samples = gui.add_number("Samples per guide", samples, min=1, max=256, step=1)
             self.scale = gui.add_slider("Guidance scale", 0.0, 3.0, 0.05, 1.0)
-            self.steps = gui.add_number("T (diffusion steps)", min(initial_steps, steps), min=1, max=steps, step=1,
-                                        hint="the model's training T, or fewer: the schedule is respaced")
+            self.steps = gui.add_number(
+                "T (diffusion steps)",
+                min(initial_steps, steps),
+                min=1,
+                max=steps,
+                step=1,
+                hint="the model's training T, or fewer: the schedule is respaced",
+            )
             self.seed = gui.add_number("Seed", seed, step=1)
             self._guide_folder = gui.add_folder("Guides")
             self.guide_boxes: list[viser.GuiCheckboxHandle] = []
             self.run = gui.add_button("Run", icon=viser.Icon.PLAYER_PLAY, hint="stream every diffusion step")
             self.step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="one denoising step")
             self.stitch = gui.add_button("Stitch", icon=viser.Icon.ROUTE, hint="stitch the last steps' samples")
-            self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY_FILLED,
-                                       hint="animate the chosen trajectory")
+            self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY_FILLED, hint="animate the chosen trajectory")
             self.record_path = gui.add_text("Recording file", "recordings/run.rrd")
             self.save = gui.add_button("Save recording", icon=viser.Icon.DEVICE_FLOPPY)
             self.message = gui.add_markdown("")
@@ -47,8 +54,9 @@ class Controls:
             self.step_slider = gui.add_slider("Step t", 0, steps, 1, steps)
             self.waypoint = gui.add_slider("Waypoint", 0, HORIZON - 1, 1, HORIZON // 2)
             self.samples_on = gui.add_checkbox("Show samples", True)
-            self.arrow_scale = gui.add_slider("Arrow scale", 0.5, 20.0, 0.5, 5.0,
-                                              hint="gradient arrows: the update's displacement times this")
+            self.arrow_scale = gui.add_slider(
+                "Arrow scale", 0.5, 20.0, 0.5, 5.0, hint="gradient arrows: the update's displacement times this"
+            )
             self._arrow_folder = gui.add_folder("Gradient arrows")
             self.arrow_boxes: list[viser.GuiCheckboxHandle] = []
             self.readout = gui.add_markdown("No run yet: press **Run** or **Step**.")
@@ -75,17 +83,27 @@ class Controls:
         for box in self.arrow_boxes:
             box.remove()
         with self._arrow_folder:
-            self.arrow_boxes = [self._gui.add_checkbox(f"{guide.name} ({GUIDE_COLOR_NAMES[i % 7]})", True)
-                                for i, guide in enumerate(guides)]
+            self.arrow_boxes = [
+                self._gui.add_checkbox(f"{guide.name} ({GUIDE_COLOR_NAMES[i % len(GUIDE_COLOR_NAMES)]})", True)
+                for i, guide in enumerate(guides)
+            ]
         for box in self.arrow_boxes:
             box.on_update(lambda _: on_toggle())
         if self._plot is not None:
             self._plot.remove()
-        series = (uplot.Series(label="step t"),
-                  *(uplot.Series(label=g.name, stroke=_hex(guide_color(i)), width=2) for i, g in enumerate(guides)))
+        series = (
+            uplot.Series(label="step t"),
+            *(uplot.Series(label=g.name, stroke=_hex(guide_color(i)), width=2) for i, g in enumerate(guides)),
+        )
         empty = tuple(np.zeros(0) for _ in series)
-        self._plot = self._gui.add_uplot(empty, series, title="log10(1 + min cost) per guide", aspect=1.6,
-                                         scales={"x": uplot.Scale(time=False, auto=True)}, order=self._plot_order)
+        self._plot = self._gui.add_uplot(
+            empty,
+            series,
+            title="log10(1 + min cost) per guide",
+            aspect=1.6,
+            scales={"x": uplot.Scale(time=False, auto=True)},
+            order=self._plot_order,
+        )
 
     def arrows_on(self) -> list[bool]:
         return [box.value for box in self.arrow_boxes]

@@ -18,6 +18,7 @@ an animation or a redraw that still holds the old ones.
 
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 import time
@@ -26,8 +27,13 @@ from collections.abc import Callable, Hashable, Iterator
 
 
 class DrawLoop:
-    def __init__(self, draw: Callable[[], None], throttle: Callable[[], bool] = lambda: False,
-                 interval: float = 0.0, name: str = "gpd-draw"):
+    def __init__(
+        self,
+        draw: Callable[[], None],
+        throttle: Callable[[], bool] = lambda: False,
+        interval: float = 0.0,
+        name: str = "gpd-draw",
+    ):
         """``draw`` redraws; ``throttle`` (called on the loop's thread) says whether to space redraws by
         ``interval`` seconds."""
         self._draw, self._throttle, self._interval = draw, throttle, interval
@@ -113,7 +119,8 @@ class DrawLoop:
                         self._wanted = False
                     return commands, self._animation if frame_due else None, draw_due
                 deadlines = ([self._next_frame] if self._animation is not None else []) + (
-                    [self._next_draw] if self._wanted else [])
+                    [self._next_draw] if self._wanted else []
+                )
                 self._wake.wait(min(deadlines) - now if deadlines else None)
 
     def _loop(self) -> None:
@@ -122,7 +129,7 @@ class DrawLoop:
             for command in commands:
                 self._guarded(command)
             if animation is not None:
-                self._guarded(lambda: self._frame(animation))
+                self._guarded(functools.partial(self._frame, animation))
             if draw:
                 self._guarded(self._draw)
                 throttled = self._guarded(self._throttle)

@@ -13,15 +13,24 @@ from pathlib import Path
 
 from ..costs import PRESETS
 from ..diffusion.schedule import respaced
-from ..planners import (PLANNERS, Context, Options, ProblemError, diffusion_steps, load_model,
-                        stitch_candidates, stitch_stream)
+from ..exit_codes import EXIT_OK, EXIT_PROBLEM, EXIT_USAGE
+from ..planners import (
+    PLANNERS,
+    Context,
+    Options,
+    ProblemError,
+    diffusion_steps,
+    load_model,
+    stitch_candidates,
+    stitch_stream,
+)
 from ..scene import SceneError, load_scene
+from ..stitching import run_to_end
 from .history import frame_from_step
 from .recorder import Recorder
 from .stitch_trace import StitchTrace
 
-EXIT_FAILED = 1  # planned and recorded, but stitching found no valid path
-EXIT_USAGE = 2
+EXIT_FAILED = EXIT_PROBLEM  # planned and recorded, but stitching found no valid path
 
 
 def record(scene_path: Path, out: Path, planner: str = "gpd", options: Options = Options()) -> int:
@@ -38,30 +47,25 @@ def record(scene_path: Path, out: Path, planner: str = "gpd", options: Options =
     guides = PRESETS[PLANNERS[planner].preset]
     t0 = time.perf_counter()
     try:
-        recorder = Recorder(out, context, guides)
-        steps = []
-        for step in diffusion_steps(PLANNERS[planner], context, options, guides):
-            frame = frame_from_step(context, step)
-            recorder.log_step(frame)
-            steps.append(step)
-        candidates, final = stitch_candidates(steps)
-        trace = StitchTrace(context, candidates.double().cpu().numpy())
-        records = stitch_stream(context, candidates, options, final)
-        while True:
-            try:
-                trace.add(next(records))
-            except StopIteration as done:
-                trace.finish(done.value)
-                break
-        recorder.log_stitching(trace)
-        recorder.log_plan(trace.final if trace.final is not None else frame.best_q)
-        recorder.close()
+        with Recorder(out, context, guides) as recorder:  # opened first: an unwritable file fails before planning
+            steps = []
+            for step in diffusion_steps(PLANNERS[planner], context, options, guides):
+                frame = frame_from_step(context, step)
+                recorder.log_step(frame)
+                steps.append(step)
+            candidates, final = stitch_candidates(steps)
+            trace = StitchTrace(context, candidates.double().cpu().numpy())
+            trace.finish(run_to_end(stitch_stream(context, candidates, options, final), each=trace.add))
+            recorder.log_outcome(frame, trace)
     except OSError as e:
         print(f"gpd_viz: error: {out}: {e}", file=sys.stderr)
         return EXIT_USAGE
     finally:
         context.close()
     verdict = "stitched" if trace.result.success else f"stitching failed: {trace.result.failure}"
-    print(f"gpd_viz: {planner} on {scene.name}: {len(steps)} steps, {verdict}, {time.perf_counter() - t0:.1f} s; "
-          f"wrote {out}", flush=True)
-    return 0 if trace.result.success else EXIT_FAILED
+    print(
+        f"gpd_viz: {planner} on {scene.name}: {len(steps)} steps, {verdict}, {time.perf_counter() - t0:.1f} s; "
+        f"wrote {out}",
+        flush=True,
+    )
+    return EXIT_OK if trace.result.success else EXIT_FAILED

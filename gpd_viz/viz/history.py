@@ -72,8 +72,17 @@ def frame_from_step(context: Context, step: Step) -> StepFrame:
     ranking = step.colliding.flatten().double() * (1 + step.cost.flatten().max()) + step.cost.flatten()
     flat = int(ranking.argmin())
     best = (flat // n, flat % n)
-    return StepFrame(step.t, control, paths, paths[:, :, arrows], arrow_to, step.cost.cpu().numpy(),
-                     step.colliding.cpu().numpy(), best, step.q[best].double().cpu().numpy())
+    return StepFrame(
+        step.t,
+        control,
+        paths,
+        paths[:, :, arrows],
+        arrow_to,
+        step.cost.cpu().numpy(),
+        step.colliding.cpu().numpy(),
+        best,
+        step.q[best].double().cpu().numpy(),
+    )
 
 
 class RunHistory:

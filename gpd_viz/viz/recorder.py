@@ -45,12 +45,14 @@ WORLD_FRAME = "tf#/world"  # the implicit frame of the ``world`` entity
 def blueprint(guides: tuple[Guide, ...]) -> rrb.Blueprint:
     """The layout for debugging a run: the 3D world at the current ``diffusion_step`` on the left; on the
     right each guide's min and mean cost, the colliding count and the stitching log."""
-    plots = [rrb.TimeSeriesView(origin=f"/costs/{entity_name(guide.name)}", name=f"cost {guide.name}")
-             for guide in guides]
+    plots = [
+        rrb.TimeSeriesView(origin=f"/costs/{entity_name(guide.name)}", name=f"cost {guide.name}") for guide in guides
+    ]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="/world", name="world",
-                              spatial_information=rrb.SpatialInformation(target_frame=WORLD_FRAME)),
+            rrb.Spatial3DView(
+                origin="/world", name="world", spatial_information=rrb.SpatialInformation(target_frame=WORLD_FRAME)
+            ),
             rrb.Vertical(
                 rrb.Grid(*plots) if len(plots) > 1 else plots[0],
                 rrb.TimeSeriesView(origin="/costs/colliding", name="colliding samples (sphere model)"),
@@ -100,13 +102,16 @@ class Recorder:
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for index, obstacle in enumerate(scene.obstacles):
             path = f"world/obstacles/{index}_{entity_name(obstacle.name)}"
-            pose = dict(centers=[obstacle.position], quaternions=[rr.Quaternion(xyzw=obstacle.quaternion_xyzw)],
-                        colors=[OBSTACLE_COLORS[type(obstacle)]], fill_mode="solid")
+            pose = dict(
+                centers=[obstacle.position],
+                quaternions=[rr.Quaternion(xyzw=obstacle.quaternion_xyzw)],
+                colors=[OBSTACLE_COLORS[type(obstacle)]],
+                fill_mode="solid",
+            )
             if isinstance(obstacle, Box):
                 rec.log(path, rr.Boxes3D(half_sizes=[np.asarray(obstacle.size) / 2], **pose), static=True)
             elif isinstance(obstacle, Cylinder):  # centred, axis along local z, as in the scene
-                rec.log(path, rr.Cylinders3D(lengths=[obstacle.height], radii=[obstacle.radius], **pose),
-                        static=True)
+                rec.log(path, rr.Cylinders3D(lengths=[obstacle.height], radii=[obstacle.radius], **pose), static=True)
             else:
                 rec.log(path, rr.Ellipsoids3D(half_sizes=[[obstacle.radius] * 3], **pose), static=True)
         urdf = resolved_urdf(Path(self._context.robot.urdf), Path(self._tmp.name))
@@ -120,8 +125,11 @@ class Recorder:
             goal = np.asarray(scene.goal.position)
         rec.log("world/goal", rr.Points3D([goal], radii=[0.02], colors=[FINAL_COLOR], labels=["goal"]), static=True)
         for index, attached in enumerate(self._context.robot.attached):
-            rec.log(self._held_path(index), rr.Boxes3D(half_sizes=[np.asarray(attached.box.size) / 2],
-                                                      colors=[HELD_COLOR], fill_mode="solid"), static=True)
+            rec.log(
+                self._held_path(index),
+                rr.Boxes3D(half_sizes=[np.asarray(attached.box.size) / 2], colors=[HELD_COLOR], fill_mode="solid"),
+                static=True,
+            )
         rec.set_time("diffusion_step", sequence=0)
         self._log_robot(self._context.start[None])  # the arm at the start while the samples are denoised
 
@@ -137,9 +145,11 @@ class Recorder:
             if timeline is None:
                 self._rec.log(self._held_path(index), rr.Transform3D(translation=translation[0], mat3x3=rotation[0]))
             else:
-                self._rec.send_columns(self._held_path(index),
-                                       indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(path)))],
-                                       columns=rr.Transform3D.columns(translation=translation, mat3x3=rotation))
+                self._rec.send_columns(
+                    self._held_path(index),
+                    indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(path)))],
+                    columns=rr.Transform3D.columns(translation=translation, mat3x3=rotation),
+                )
         opening = self._context.scene.robot.finger_opening
         values = {name: path[:, i] for i, name in enumerate(ARM_JOINTS)}
         values.update({name: np.full(len(path), opening) for name in FINGER_JOINTS})
@@ -148,8 +158,11 @@ class Recorder:
             if timeline is None:
                 self._rec.log(ROBOT_JOINTS, joint.compute_transform(float(joint_values[0])))
             else:
-                self._rec.send_columns(ROBOT_JOINTS, indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(path)))],
-                                       columns=joint.compute_transform_columns(joint_values.tolist()))
+                self._rec.send_columns(
+                    ROBOT_JOINTS,
+                    indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(path)))],
+                    columns=joint.compute_transform_columns(joint_values.tolist()),
+                )
 
     # ------------------------------------------------------------------ per step
 
@@ -159,17 +172,26 @@ class Recorder:
         g, n, _, _ = frame.control.shape
         for i, guide in enumerate(self._guides[:g]):
             name = entity_name(guide.name)
-            rec.log(f"world/diffusion/control_points/{name}",
-                    rr.LineStrips3D(frame.control[i], colors=[guide_color(i)] * n, radii=[0.002] * n))
+            rec.log(
+                f"world/diffusion/control_points/{name}",
+                rr.LineStrips3D(frame.control[i], colors=[guide_color(i)] * n, radii=[0.002] * n),
+            )
             start = frame.arrow_from[i].reshape(-1, 3)
-            rec.log(f"world/diffusion/gradients/{name}",
-                    rr.Arrows3D(origins=start, vectors=frame.arrow_to[i].reshape(-1, 3) - start,
-                                colors=[guide_color(i)] * len(start)))
+            rec.log(
+                f"world/diffusion/gradients/{name}",
+                rr.Arrows3D(
+                    origins=start,
+                    vectors=frame.arrow_to[i].reshape(-1, 3) - start,
+                    colors=[guide_color(i)] * len(start),
+                ),
+            )
             rec.log(f"costs/{name}/min", rr.Scalars(float(frame.cost_min[i])))
             rec.log(f"costs/{name}/mean", rr.Scalars(float(frame.cost_mean[i])))
         colours = cost_colors(frame.cost, 1)[:, 0]  # one colour per sample
-        rec.log("world/diffusion/trajectories", rr.LineStrips3D(frame.paths.reshape(g * n, -1, 3), colors=colours,
-                                                                radii=[0.003] * (g * n)))
+        rec.log(
+            "world/diffusion/trajectories",
+            rr.LineStrips3D(frame.paths.reshape(g * n, -1, 3), colors=colours, radii=[0.003] * (g * n)),
+        )
         rec.log("world/diffusion/best", rr.LineStrips3D([frame.paths[frame.best]], colors=[BEST_COLOR], radii=[0.008]))
         rec.log("costs/colliding", rr.Scalars(float(frame.colliding.sum())))
 
@@ -180,14 +202,22 @@ class Recorder:
         rec = self._rec
         rec.reset_time()
         if trace.windows:
-            rec.log("world/stitch/colliding_windows",
-                    rr.LineStrips3D(trace.windows, colors=[WINDOW_COLOR] * len(trace.windows), radii=[0.01]),
-                    static=True)
-        rec.log("world/stitch/segments", rr.LineStrips3D(trace.stitches, colors=[STITCH_COLOR] * len(trace.stitches),
-                                                         radii=[0.008]), static=True)
+            rec.log(
+                "world/stitch/colliding_windows",
+                rr.LineStrips3D(trace.windows, colors=[WINDOW_COLOR] * len(trace.windows), radii=[0.01]),
+                static=True,
+            )
+        rec.log(
+            "world/stitch/segments",
+            rr.LineStrips3D(trace.stitches, colors=[STITCH_COLOR] * len(trace.stitches), radii=[0.008]),
+            static=True,
+        )
         if trace.final_hands is not None:
-            rec.log("world/stitch/final", rr.LineStrips3D([trace.final_hands], colors=[FINAL_COLOR], radii=[0.008]),
-                    static=True)
+            rec.log(
+                "world/stitch/final",
+                rr.LineStrips3D([trace.final_hands], colors=[FINAL_COLOR], radii=[0.008]),
+                static=True,
+            )
         # The events also carry diffusion_step 0 (the samples they start from), so the log view lists
         # them on the timeline the world follows.
         rec.set_time("diffusion_step", sequence=0)
@@ -203,23 +233,30 @@ class Recorder:
         self._rec.log("world/plan", rr.LineStrips3D([hands], colors=[FINAL_COLOR], radii=[0.005]), static=True)
         self._log_robot(path, "waypoint")
 
+    def log_outcome(self, last: StepFrame, trace=None) -> None:
+        """The stitching, if it ran, and the plan: the stitched path, else the last step's best sample."""
+        if trace is not None and trace.result is not None:
+            self.log_stitching(trace)
+        self.log_plan(trace.final if trace is not None and trace.final is not None else last.best_q)
+
     def close(self) -> None:
         self._rec.flush()
         self._rec.disconnect()
         self._tmp.cleanup()
 
+    def __enter__(self) -> Recorder:
+        return self
 
-def write_recording(path: Path, context: Context, guides: tuple[Guide, ...], frames: list[StepFrame],
-                    trace=None) -> Path:
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def write_recording(
+    path: Path, context: Context, guides: tuple[Guide, ...], frames: list[StepFrame], trace=None
+) -> Path:
     """A recording of a kept run (and its stitching, if any) — the app's Save button."""
-    recorder = Recorder(path, context, guides)
-    try:
+    with Recorder(path, context, guides) as recorder:
         for frame in frames:
             recorder.log_step(frame)
-        if trace is not None and trace.result is not None:
-            recorder.log_stitching(trace)
-        plan = trace.final if trace is not None and trace.final is not None else frames[-1].best_q
-        recorder.log_plan(plan)
-    finally:
-        recorder.close()
+        recorder.log_outcome(frames[-1], trace)
     return recorder.path

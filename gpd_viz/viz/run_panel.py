@@ -46,8 +46,15 @@ def _say(text: str) -> None:
 
 
 class RunPanel:
-    def __init__(self, server: viser.ViserServer, scene_view: SceneView, prepared: PreparedScene, options: Options,
-                 steps: int, planner: str = "gpd"):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        scene_view: SceneView,
+        prepared: PreparedScene,
+        options: Options,
+        steps: int,
+        planner: str = "gpd",
+    ):
         self._server, self._scene_view = server, scene_view
         self._options = options
         self._lock = threading.Lock()  # other threads read the run state below; only the loop sets it
@@ -182,8 +189,13 @@ class RunPanel:
             return
         self._stop_worker()
         name = c.planner.value
-        options = dataclasses.replace(self._options, samples=int(c.samples.value), seed=int(c.seed.value),
-                                      scale=float(c.scale.value), steps=int(c.steps.value))
+        options = dataclasses.replace(
+            self._options,
+            samples=int(c.samples.value),
+            seed=int(c.seed.value),
+            scale=float(c.scale.value),
+            steps=int(c.steps.value),
+        )
         c.step_slider.max = options.steps  # the slider scrubs this run's T + 1 records
         history = RunHistory(name, guides, options.samples, options.seed)
         with self._lock:
@@ -212,8 +224,13 @@ class RunPanel:
             check_s = time.perf_counter() - started - run_s
             self.loop.post(lambda: self._run_done(history, passed, run_s, check_s))
 
-        worker = Worker(lambda: diffusion_steps(PLANNERS[name], context, options, guides), on_step, on_done,
-                        self._on_error("Run", history), free=free)
+        worker = Worker(
+            lambda: diffusion_steps(PLANNERS[name], context, options, guides),
+            on_step,
+            on_done,
+            self._on_error("Run", history),
+            free=free,
+        )
         self._worker, self._busy = worker.start(), "run"
         if not free:
             worker.allow()
@@ -231,16 +248,19 @@ class RunPanel:
             self._exact = passed
         self._busy = None
         colliding = history.frames[-1].colliding
-        self._message(f"**{history.planner}** done in {run_s:.1f} s: {int((~colliding).sum())} of {colliding.size} "
-                      f"samples collision-free (sphere model); **{int(passed.sum())} of {passed.size} pass "
-                      f"pybullet** (exact check along the path, {check_s:.1f} s). **Stitch** next, or scrub the "
-                      "steps.")
+        self._message(
+            f"**{history.planner}** done in {run_s:.1f} s: {int((~colliding).sum())} of {colliding.size} "
+            f"samples collision-free (sphere model); **{int(passed.sum())} of {passed.size} pass "
+            f"pybullet** (exact check along the path, {check_s:.1f} s). **Stitch** next, or scrub the "
+            "steps."
+        )
         self.loop.want()
 
     def _on_error(self, what: str, owner: object):
         def on_error(text: str) -> None:  # on the worker
             _say(f"{what.lower()} failed: {text}")
             self.loop.post(lambda: self._failed(what, owner, text))
+
         return on_error
 
     def _failed(self, what: str, owner: object, text: str) -> None:
@@ -273,8 +293,15 @@ class RunPanel:
         def on_done(result: StitchResult) -> None:  # on the worker
             self.loop.post(lambda: self._stitch_done(trace, result, history, first_final))
 
-        self._worker, self._busy = Worker(lambda: stitch_stream(context, candidates, options, final), on_record,
-                                          on_done, self._on_error("Stitching", trace)).start(), "stitch"
+        self._worker, self._busy = (
+            Worker(
+                lambda: stitch_stream(context, candidates, options, final),
+                on_record,
+                on_done,
+                self._on_error("Stitching", trace),
+            ).start(),
+            "stitch",
+        )
 
     def _stitch_record(self, trace: StitchTrace, record) -> None:
         if trace is not self._trace:
@@ -292,8 +319,10 @@ class RunPanel:
         trace.finish(result)
         self.controls.set_events(len(trace.events))
         self.controls.event.value = len(trace.events) - 1
-        self._message(f"{stitch_verdict(result, history, first_final)}. Step through the events below; **Play** "
-                      f"animates the {'path' if result.success else 'best sample'}.")
+        self._message(
+            f"{stitch_verdict(result, history, first_final)}. Step through the events below; **Play** "
+            f"animates the {'path' if result.success else 'best sample'}."
+        )
         self.loop.want()
 
     # ------------------------------------------------------------------ play, save (on the loop)
@@ -330,11 +359,13 @@ class RunPanel:
                 written = write_recording(path, context, history.guides, history.frames, trace)
             except (OSError, ValueError) as e:
                 _say(f"saving failed: {e}")
-                self.loop.post(lambda: self._message(f"**Saving failed:** {e}"))
+                text = f"**Saving failed:** {e}"  # the name e is gone by the time the loop runs the command
+                self.loop.post(lambda: self._message(text))
                 return
             _say(f"saved recording {written}")
-            self.loop.post(lambda: self._message(f"Saved `{written}` ({len(history)} steps). Open it with "
-                                                 f"`rerun {written}`."))
+            self.loop.post(
+                lambda: self._message(f"Saved `{written}` ({len(history)} steps). Open it with `rerun {written}`.")
+            )
 
         threading.Thread(target=write, daemon=True, name="gpd-save").start()
 
@@ -374,13 +405,18 @@ def readout(history: RunHistory, frame: StepFrame, exact: np.ndarray | None = No
     g, n = frame.cost.shape
     final = frame.t == 0
     checking = "checking..."
-    rows = [f"**Step t = {frame.t}** ({history.planner}, {g} guide(s) x {n} samples, best: guide "
-            f"{frame.best[0] + 1} sample {frame.best[1]})", "",
-            "| guide | min cost | mean cost | colliding (spheres) |" + (" free (pybullet) |" if final else ""),
-            "|---|---|---|---|" + ("---|" if final else "")]
+    rows = [
+        f"**Step t = {frame.t}** ({history.planner}, {g} guide(s) x {n} samples, best: guide "
+        f"{frame.best[0] + 1} sample {frame.best[1]})",
+        "",
+        "| guide | min cost | mean cost | colliding (spheres) |" + (" free (pybullet) |" if final else ""),
+        "|---|---|---|---|" + ("---|" if final else ""),
+    ]
     for i, guide in enumerate(history.guides):
-        row = (f"| {guide.name} | {frame.cost_min[i]:.3g} | {frame.cost_mean[i]:.3g} | "
-               f"{int(frame.colliding[i].sum())} / {n} |")
+        row = (
+            f"| {guide.name} | {frame.cost_min[i]:.3g} | {frame.cost_mean[i]:.3g} | "
+            f"{int(frame.colliding[i].sum())} / {n} |"
+        )
         if final:
             row += f" {checking if exact is None else int(exact[i].sum())} / {n} |"
         rows.append(row)
@@ -389,9 +425,11 @@ def readout(history: RunHistory, frame: StepFrame, exact: np.ndarray | None = No
         row += f" **{checking if exact is None else int(exact.sum())} / {g * n}** |"
     rows.append(row)
     if final:
-        verdict = ("pybullet's check is running" if exact is None else
-                   f"**{int(exact.sum())} by pybullet** (the exact check: collision-free along the path, within "
-                   "limits)")
+        verdict = (
+            "pybullet's check is running"
+            if exact is None
+            else f"**{int(exact.sum())} by pybullet** (the exact check: collision-free along the path, within limits)"
+        )
         rows += ["", f"Final samples free: {int((~frame.colliding).sum())} of {g * n} by the sphere model, {verdict}."]
     return "\n".join(rows)
 
@@ -407,10 +445,15 @@ def stitch_verdict(result: StitchResult, history: RunHistory, first_final: int) 
     stitches = sum(s.kind == "stitch" for s in segments)
     if stitches == 0 and len(segments) == 1:
         index = segments[0].candidate - first_final
-        which = (f"guide {index // history.samples + 1} sample {index % history.samples}" if index >= 0
-                 else f"candidate {segments[0].candidate}")
-        return (f"**Nothing to stitch:** the best final sample ({which}) is collision-free under pybullet, kept "
-                f"as it is ({counted(len(result.path), 'waypoint')}, {result.time_s:.1f} s)")
+        which = (
+            f"guide {index // history.samples + 1} sample {index % history.samples}"
+            if index >= 0
+            else f"candidate {segments[0].candidate}"
+        )
+        return (
+            f"**Nothing to stitch:** the best final sample ({which}) is collision-free under pybullet, kept "
+            f"as it is ({counted(len(result.path), 'waypoint')}, {result.time_s:.1f} s)"
+        )
     made = counted(stitches, "RRT-Connect stitch", "RRT-Connect stitches")
     verdict = f"**Stitched:** {counted(len(segments), 'segment')} ({made}), {counted(len(result.path), 'waypoint')}"
     if result.smoothed is not None and result.smoothed.degree is not None:

@@ -24,8 +24,15 @@ from .history import StepFrame
 from .scene_view import urdf_configuration
 from .stitch_trace import StitchTrace
 
-GUIDE_COLORS = ((230, 25, 75), (60, 180, 75), (0, 130, 200), (245, 130, 48), (145, 30, 180), (70, 240, 240),
-                (240, 50, 230))
+GUIDE_COLORS = (
+    (230, 25, 75),
+    (60, 180, 75),
+    (0, 130, 200),
+    (245, 130, 48),
+    (145, 30, 180),
+    (70, 240, 240),
+    (240, 50, 230),
+)
 GUIDE_COLOR_NAMES = ("red", "green", "blue", "orange", "purple", "cyan", "magenta")
 LOW_COST, HIGH_COST = np.array([40, 150, 255]), np.array([255, 140, 0])
 BEST_COLOR = (15, 15, 15)
@@ -68,8 +75,7 @@ class RunView:
         self._urdf, self._opening = urdf, finger_opening
         # The ghost's meshes are sent once per server, not once per run.
         self._ghost_root = server.scene.add_frame("/waypoint_robot", show_axes=False, visible=False)
-        self._ghost = ViserUrdf(server, urdf, root_node_name=self._ghost_root.name,
-                                mesh_color_override=WAYPOINT_GHOST)
+        self._ghost = ViserUrdf(server, urdf, root_node_name=self._ghost_root.name, mesh_color_override=WAYPOINT_GHOST)
         self._held_robot: Robot | None = None
         self._held: list[viser.BoxHandle] = []
         self._held_made = 0  # for fresh node names
@@ -78,12 +84,19 @@ class RunView:
         """A scene with another URDF: rebuild the ghost from it."""
         if urdf is not self._urdf:
             self._ghost_root.remove()
-            self._ghost_root = self._server.scene.add_frame(f"/waypoint_robot_{self._runs}", show_axes=False,
-                                                            visible=False)
-            self._ghost = ViserUrdf(self._server, urdf, root_node_name=self._ghost_root.name,
-                                    mesh_color_override=WAYPOINT_GHOST)
+            self._ghost_root = self._server.scene.add_frame(
+                f"/waypoint_robot_{self._runs}", show_axes=False, visible=False
+            )
+            self._ghost = ViserUrdf(
+                self._server, urdf, root_node_name=self._ghost_root.name, mesh_color_override=WAYPOINT_GHOST
+            )
             self._urdf = urdf
         self._opening = finger_opening
+
+    @property
+    def held(self) -> tuple[viser.BoxHandle, ...]:
+        """The boxes the waypoint ghost holds, in the robot's attached order."""
+        return tuple(self._held)
 
     def set_held(self, robot: Robot | None) -> None:
         """The boxes ``robot`` holds (the scene's ``robot.attached``) move with the ghost; None: nothing held."""
@@ -92,9 +105,15 @@ class RunView:
         self._held_robot = robot if robot is not None and robot.attached else None
         attached = self._held_robot.attached if self._held_robot is not None else ()
         self._held_made += 1
-        self._held = [self._server.scene.add_box(f"{self._ghost_root.name}/held_{self._held_made}_{i}",
-                                                 color=WAYPOINT_GHOST[:3], opacity=WAYPOINT_GHOST[3],
-                                                 dimensions=a.box.size) for i, a in enumerate(attached)]
+        self._held = [
+            self._server.scene.add_box(
+                f"{self._ghost_root.name}/held_{self._held_made}_{i}",
+                color=WAYPOINT_GHOST[:3],
+                opacity=WAYPOINT_GHOST[3],
+                dimensions=a.box.size,
+            )
+            for i, a in enumerate(attached)
+        ]
 
     def clear(self) -> None:
         if self._root is not None:
@@ -109,30 +128,44 @@ class RunView:
         scene = self._server.scene
         self._root = scene.add_frame(f"/run_{self._runs}", show_axes=False)
         root = self._root.name
-        self._control = scene.add_line_segments(f"{root}/control_polygons", EMPTY, (0, 0, 0), thickness=1.5,
-                                                thickness_units="screen")
-        self._control_points = scene.add_point_cloud(f"{root}/control_points", EMPTY[0], (0, 0, 0),
-                                                     point_size=0.012, point_shape="circle")
-        self._paths = scene.add_line_segments(f"{root}/trajectories", EMPTY, (0, 0, 0), thickness=2.0,
-                                              thickness_units="screen")
-        self._best = scene.add_line_segments(f"{root}/best", EMPTY, BEST_COLOR, thickness=5.0,
-                                             thickness_units="screen")
-        self._arrows = [scene.add_line_segments(f"{root}/gradients/{g}", EMPTY, guide_color(g), thickness=2.5,
-                                                thickness_units="screen") for g in range(guides)]
-        self._tips = [scene.add_point_cloud(f"{root}/gradients/{g}_tips", EMPTY[0], guide_color(g),
-                                            point_size=0.01, point_shape="diamond") for g in range(guides)]
+        self._control = scene.add_line_segments(
+            f"{root}/control_polygons", EMPTY, (0, 0, 0), thickness=1.5, thickness_units="screen"
+        )
+        self._control_points = scene.add_point_cloud(
+            f"{root}/control_points", EMPTY[0], (0, 0, 0), point_size=0.012, point_shape="circle"
+        )
+        self._paths = scene.add_line_segments(
+            f"{root}/trajectories", EMPTY, (0, 0, 0), thickness=2.0, thickness_units="screen"
+        )
+        self._best = scene.add_line_segments(f"{root}/best", EMPTY, BEST_COLOR, thickness=5.0, thickness_units="screen")
+        self._arrows = [
+            scene.add_line_segments(
+                f"{root}/gradients/{g}", EMPTY, guide_color(g), thickness=2.5, thickness_units="screen"
+            )
+            for g in range(guides)
+        ]
+        self._tips = [
+            scene.add_point_cloud(
+                f"{root}/gradients/{g}_tips", EMPTY[0], guide_color(g), point_size=0.01, point_shape="diamond"
+            )
+            for g in range(guides)
+        ]
         self._stitch_root = scene.add_frame(f"{root}/stitching", show_axes=False, visible=False)
         stitch = self._stitch_root.name
-        self._windows = scene.add_line_segments(f"{stitch}/colliding_windows", EMPTY, WINDOW_COLOR, thickness=8.0,
-                                                thickness_units="screen")
-        self._stitches = scene.add_line_segments(f"{stitch}/stitches", EMPTY, STITCH_COLOR, thickness=6.0,
-                                                 thickness_units="screen")
-        self._final = scene.add_line_segments(f"{stitch}/final", EMPTY, FINAL_COLOR, thickness=6.0,
-                                              thickness_units="screen")
+        self._windows = scene.add_line_segments(
+            f"{stitch}/colliding_windows", EMPTY, WINDOW_COLOR, thickness=8.0, thickness_units="screen"
+        )
+        self._stitches = scene.add_line_segments(
+            f"{stitch}/stitches", EMPTY, STITCH_COLOR, thickness=6.0, thickness_units="screen"
+        )
+        self._final = scene.add_line_segments(
+            f"{stitch}/final", EMPTY, FINAL_COLOR, thickness=6.0, thickness_units="screen"
+        )
         self._marker = scene.add_icosphere(f"{stitch}/event", radius=0.025, color=WINDOW_COLOR, visible=False)
 
-    def show_step(self, frame: StepFrame, waypoint: int, arrows_on: list[bool], arrow_scale: float,
-                  samples_on: bool) -> None:
+    def show_step(
+        self, frame: StepFrame, waypoint: int, arrows_on: list[bool], arrow_scale: float, samples_on: bool
+    ) -> None:
         """Draw one step; the ghost robot stands at ``waypoint`` of the best trajectory."""
         if self._root is None:
             return
@@ -176,8 +209,7 @@ class RunView:
             self._stitch_root.visible = True
             self._windows.points = np.stack(trace.windows).astype(np.float32) if trace.windows else EMPTY
             self._windows.visible = bool(trace.windows)
-            self._stitches.points = (np.concatenate([polylines(s) for s in trace.stitches]) if trace.stitches
-                                     else EMPTY)
+            self._stitches.points = np.concatenate([polylines(s) for s in trace.stitches]) if trace.stitches else EMPTY
             self._stitches.visible = bool(trace.stitches)
             if trace.final_hands is not None:
                 self._final.points = polylines(trace.final_hands)

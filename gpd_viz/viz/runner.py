@@ -15,8 +15,14 @@ from collections.abc import Callable, Iterator
 
 
 class Worker:
-    def __init__(self, records: Callable[[], Iterator], on_record: Callable, on_done: Callable[[object], None],
-                 on_error: Callable[[str], None], free: bool = True):
+    def __init__(
+        self,
+        records: Callable[[], Iterator],
+        on_record: Callable,
+        on_done: Callable[[object], None],
+        on_error: Callable[[str], None],
+        free: bool = True,
+    ):
         """``records`` builds the generator on the worker thread (loading a model takes a moment);
         ``on_done`` gets the generator's return value."""
         self._records = records

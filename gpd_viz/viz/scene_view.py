@@ -27,10 +27,9 @@ from viser.extras import ViserUrdf
 
 from ..planners import Context, ProblemError
 from ..robot import ARM_JOINTS, Robot, panda_urdf_path
-from ..scene import Box, Cylinder, Obstacle, PoseGoal, Scene, SceneError, Sphere
+from ..scene import FINGER_JOINTS, Box, Cylinder, Obstacle, PoseGoal, Scene, SceneError, Sphere
 from ..validity import check_problem
 
-FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 OBSTACLE_COLORS = {Box: (196, 168, 132), Cylinder: (150, 160, 176), Sphere: (206, 128, 112)}
 GHOST_COLOR = (70, 200, 120)
 HELD_COLOR = (90, 140, 220)  # boxes held in the hand
@@ -66,7 +65,7 @@ def load_urdf(path: str) -> yourdfpy.URDF:
         # pybullet_data's panda.urdf names its meshes package://meshes/..., relative to itself.
         prefix = "package://"
         if fname.startswith(prefix):
-            fname = fname[len(prefix):]
+            fname = fname[len(prefix) :]
         return str(folder / fname)
 
     return yourdfpy.URDF.load(path, filename_handler=resolve)
@@ -105,8 +104,9 @@ def prepare(scene: Scene, device: str = "cpu") -> PreparedScene:
         raise SceneError(scene.source, "robot.urdf", f"cannot load {urdf_path}: {e}") from None
     if scene.robot.attached:  # the same robot holding the boxes; their links are known only now
         try:
-            robot = Robot(urdf_path, finger_opening=scene.robot.finger_opening, dtype=torch.float64,
-                          attached=scene.robot.attached)
+            robot = Robot(
+                urdf_path, finger_opening=scene.robot.finger_opening, dtype=torch.float64, attached=scene.robot.attached
+            )
         except ValueError as e:
             raise SceneError(scene.source, "robot.attached", str(e)) from None
     if isinstance(scene.goal, PoseGoal):
@@ -118,13 +118,15 @@ def prepare(scene: Scene, device: str = "cpu") -> PreparedScene:
     configurations = [np.asarray(scene.start)] + ([goal_joints] if goal_joints is not None else [])
     link_origins = robot.link_transforms(torch.tensor(np.stack(configurations)))[..., :3, 3].reshape(-1, 3).numpy()
     corners = [_box_corners(origin, np.eye(3), np.full(3, LINK_MARGIN)) for origin in link_origins]
-    corners += [_box_corners(np.asarray(o.position), _rotation(o.quaternion_xyzw), _half_size(o))
-                for o in scene.obstacles]
+    corners += [
+        _box_corners(np.asarray(o.position), _rotation(o.quaternion_xyzw), _half_size(o)) for o in scene.obstacles
+    ]
     if isinstance(scene.goal, PoseGoal):  # its axes are drawn even when IK finds no arm to reach them
         corners.append(_box_corners(np.asarray(scene.goal.position), np.eye(3), np.full(3, LINK_MARGIN)))
     poses = robot.held_poses(torch.tensor(np.stack(configurations))).numpy()  # (K, A, 4, 4)
-    held = tuple((a.box, poses[k, i], k == 1) for k in range(len(configurations))
-                 for i, a in enumerate(scene.robot.attached))
+    held = tuple(
+        (a.box, poses[k, i], k == 1) for k in range(len(configurations)) for i, a in enumerate(scene.robot.attached)
+    )
     return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners), held, context, problem)
 
 
@@ -216,28 +218,38 @@ class SceneView:
             self._add_obstacle(f"{root}/obstacles/{index}", obstacle)
         for index, (box, pose, at_goal) in enumerate(prepared.held):
             color = (*GHOST_COLOR, GHOST_OPACITY) if at_goal else (*HELD_COLOR, 1.0)
-            self._server.scene.add_box(f"{root}/held/{index}", color=color[:3], opacity=color[3],
-                                       dimensions=box.size, position=pose[:3, 3],
-                                       wxyz=vtf.SO3.from_matrix(pose[:3, :3]).wxyz)
+            self._server.scene.add_box(
+                f"{root}/held/{index}",
+                color=color[:3],
+                opacity=color[3],
+                dimensions=box.size,
+                position=pose[:3, 3],
+                wxyz=vtf.SO3.from_matrix(pose[:3, :3]).wxyz,
+            )
         goal = prepared.scene.goal
         if isinstance(goal, PoseGoal):
-            self._server.scene.add_frame(f"{root}/goal_pose", axes_length=0.12, axes_radius=0.006,
-                                         position=goal.position, wxyz=wxyz_from_xyzw(goal.quaternion_xyzw))
+            self._server.scene.add_frame(
+                f"{root}/goal_pose",
+                axes_length=0.12,
+                axes_radius=0.006,
+                position=goal.position,
+                wxyz=wxyz_from_xyzw(goal.quaternion_xyzw),
+            )
 
     def _add_robots(self, urdf: yourdfpy.URDF) -> None:
         self._robot_root = self._fresh_root("robot", self._robot_root)
         self.robot = ViserUrdf(self._server, urdf, root_node_name=self._robot_root.name)
         self._ghost_root = self._fresh_root("goal_robot", self._ghost_root)
-        self._ghost = ViserUrdf(self._server, urdf, root_node_name=self._ghost_root.name,
-                                mesh_color_override=(*GHOST_COLOR, GHOST_OPACITY))
+        self._ghost = ViserUrdf(
+            self._server, urdf, root_node_name=self._ghost_root.name, mesh_color_override=(*GHOST_COLOR, GHOST_OPACITY)
+        )
         self._urdf = urdf
 
     def _add_ground(self, name: str, prepared: PreparedScene) -> None:
         # A square grid on z = 0 around the robot base, just large enough for the scene.
         reach = np.abs(prepared.outline[:, :2]).max()
         size = 2 * math.ceil(reach * 2 + 0.5) / 2  # whole half-metres past the scene
-        self._server.scene.add_grid(name, width=size, height=size, cell_size=0.1,
-                                    section_size=0.5)
+        self._server.scene.add_grid(name, width=size, height=size, cell_size=0.1, section_size=0.5)
 
     def _add_obstacle(self, name: str, obstacle: Obstacle) -> None:
         scene_api = self._server.scene

@@ -56,14 +56,12 @@ class StitchTrace:
             if record.valid:  # free windows are the rule; only collisions are events worth stepping to
                 return
             k, c = record.waypoint, record.candidate
-            self.windows.append(self.hands[c, k:k + 2])
-            self._event(f"candidate {c}: segment {k}->{k + 1} collides ({record.reason})",
-                        self.candidates[c, k])
+            self.windows.append(self.hands[c, k : k + 2])
+            self._event(f"candidate {c}: segment {k}->{k + 1} collides ({record.reason})", self.candidates[c, k])
         elif isinstance(record, StitchAttempt):
             c, w = record.target
             verdict = f"connected in {record.time_s:.2f} s" if record.success else f"failed: {record.failure}"
-            self._event(f"RRT-Connect to candidate {c}, waypoint {w}: {verdict}",
-                        self.candidates[c, w])
+            self._event(f"RRT-Connect to candidate {c}, waypoint {w}: {verdict}", self.candidates[c, w])
         elif isinstance(record, Segment):
             if record.kind == "stitch":
                 self.stitches.append(hand_positions(self.context, torch.as_tensor(record.path)))
@@ -90,8 +88,9 @@ class StitchTrace:
                 what = f"nothing to stitch: candidate {result.segments[0].candidate} is free, kept as it is"
             else:
                 what = counted(len(result.segments), "segment")
-            self._event(f"success: {what}, {counted(len(self.final), 'waypoint')}, {result.time_s:.2f} s",
-                        self.final[-1])
+            self._event(
+                f"success: {what}, {counted(len(self.final), 'waypoint')}, {result.time_s:.2f} s", self.final[-1]
+            )
         else:
             where = self.events[-1].configuration if self.events else self.candidates[0, 0]
             self._event(f"failed: {result.failure}", where)
