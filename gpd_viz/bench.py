@@ -22,6 +22,7 @@ import numpy as np
 from .evaluation import jerk, judge, path_length
 from .importers import Problem
 from .planners import Context, Options, Planner, ProblemError, get_planner
+from .ray_cluster import init_ray
 
 Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
@@ -220,16 +221,7 @@ def _ray_task(task: Task, options: Options, resolve: Resolve) -> list[Record]:
 
 
 def _run_ray(tasks: list[Task], options: Options, address: str, resolve: Resolve) -> Iterator[Record]:
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--ray-address: Ray is not installed; pip install 'gpd_viz[ray]'") from None
-    ray.init(
-        address=None if address == "local" else address,
-        ignore_reinit_error=True,
-        log_to_driver=False,
-        include_dashboard=False,
-    )
+    ray = init_ray(address)
     remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
     refs = {remote.remote(task, options, resolve): task for task in tasks}
     while refs:

@@ -53,6 +53,7 @@ def shown_joints(robot: viser.extras.ViserUrdf) -> np.ndarray:
     """
     import viser.transforms as vtf
 
+    # viser's ViserUrdf has no public read-back of what it shows: its URDF and joint frames are private.
     urdf = robot._urdf
     joints = dict(zip(urdf.joint_map, robot._joint_frames))
     angles = []
@@ -77,7 +78,7 @@ def test_the_goal_ghost_stands_at_the_planners_goal():
     try:
         view = SceneView(server)
         view.show(prepared)
-        np.testing.assert_allclose(shown_joints(view._ghost), goal, atol=1e-5)
+        np.testing.assert_allclose(shown_joints(view.goal_robot), goal, atol=1e-5)
         np.testing.assert_allclose(shown_joints(view.robot), scene.start, atol=1e-5)
     finally:
         server.stop()
@@ -189,7 +190,7 @@ def show_scene(app: App, pages, label: str, name: str) -> None:
     for page in pages:
         page.get_by_text(f"{name} ({label})").wait_for()
         page.get_by_text("No run yet").wait_for()
-    assert app._prepared.scene.name == name
+    assert app.prepared.scene.name == name
 
 
 def run_in(page, app: App) -> None:
@@ -289,8 +290,8 @@ def test_scene_switch_during_a_run_with_two_clients(served, pages, clean):
         assert page.get_by_text("Step t =").count() == 0  # the old run left no readout
         assert page.get_by_text("done in").count() == 0
     assert not [name for name in app._server.scene._handle_from_node_name if name.startswith("/run_")]
-    np.testing.assert_allclose(shown_joints(app._view.robot), app._prepared.scene.start, atol=1e-5)
-    np.testing.assert_allclose(shown_joints(app._view._ghost), app._prepared.goal_joints, atol=1e-5)
+    np.testing.assert_allclose(shown_joints(app.scene_view.robot), app.prepared.scene.start, atol=1e-5)
+    np.testing.assert_allclose(shown_joints(app.scene_view.goal_robot), app.prepared.goal_joints, atol=1e-5)
     # The new scene plans as usual, from either tab.
     run_in(pages[1], app)
     pages[0].get_by_text("done in").wait_for()
@@ -306,18 +307,16 @@ def test_scene_switch_during_play_with_two_clients(served, pages, monkeypatch, c
         run_in(pages[0], app)
     monkeypatch.setattr(run_panel, "PLAY_SECONDS", 60.0)  # the switch surely comes in the middle of it
     senders.threads.clear()
-    start = np.asarray(app._prepared.scene.start)
+    start = np.asarray(app.prepared.scene.start)
     pages[0].bring_to_front()
     pages[0].get_by_role("button", name="Play").click()
     wait_until(lambda: panel.playing, "Play")
-    wait_until(lambda: not np.allclose(shown_joints(app._view.robot), start, atol=1e-3), "the robot to move")
-    label, name = (
-        ("dresser.json", "dresser") if app._prepared.scene.name != "dresser" else ("tabletop.json", "tabletop")
-    )
+    wait_until(lambda: not np.allclose(shown_joints(app.scene_view.robot), start, atol=1e-3), "the robot to move")
+    label, name = ("dresser.json", "dresser") if app.prepared.scene.name != "dresser" else ("tabletop.json", "tabletop")
     show_scene(app, pages, label, name)
     assert not panel.playing
-    new_start = np.asarray(app._prepared.scene.start)
+    new_start = np.asarray(app.prepared.scene.start)
     for _ in range(5):  # the animation is over: the robot stays at the new scene's start
-        np.testing.assert_allclose(shown_joints(app._view.robot), new_start, atol=1e-5)
+        np.testing.assert_allclose(shown_joints(app.scene_view.robot), new_start, atol=1e-5)
         time.sleep(0.3)
     assert senders.not_drawing() == {}, senders.threads

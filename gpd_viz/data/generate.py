@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..ray_cluster import init_ray
+
 FORMAT = "gpd_viz.dataset/1"
 
 
@@ -203,16 +205,7 @@ def _run_local(config: GenConfig, out: Path, pending: list[int], workers: int):
 
 
 def _run_ray(config: GenConfig, out: Path, pending: list[int], address: str):
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--ray-address: Ray is not installed; pip install 'gpd_viz[ray]'") from None
-    ray.init(
-        address=None if address == "local" else address,
-        ignore_reinit_error=True,
-        log_to_driver=False,
-        include_dashboard=False,
-    )
+    ray = init_ray(address)
     remote = ray.remote(num_cpus=1)(make_shard)
     refs = [remote.remote(config, k, out) for k in pending]
     while refs:

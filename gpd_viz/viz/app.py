@@ -130,6 +130,15 @@ class App:
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(lambda client: self._loop.post(lambda: self._framed.pop(client.client_id, None)))
 
+    @property
+    def prepared(self) -> PreparedScene:
+        """The scene on show."""
+        return self._prepared
+
+    @property
+    def scene_view(self) -> SceneView:
+        return self._view
+
     def select(self, label: str) -> None:
         """Show the scene file behind a dropdown label, or the reason it cannot be shown; returns once shown."""
         with self._lock:

@@ -189,7 +189,7 @@ class SceneView:
         self._ghost_root: viser.FrameHandle | None = None
         self._urdf: yourdfpy.URDF | None = None  # the model both robots were built from
         self.robot: ViserUrdf | None = None  # the arm at the start configuration
-        self._ghost: ViserUrdf | None = None
+        self.goal_robot: ViserUrdf | None = None
 
     def show(self, prepared: PreparedScene) -> None:
         with self._server.atomic():  # clients switch from the old scene to the new one in one frame
@@ -201,7 +201,7 @@ class SceneView:
             self.robot.update_cfg(urdf_configuration(prepared.urdf, prepared.scene.start, opening))
             self._ghost_root.visible = prepared.goal_joints is not None
             if prepared.goal_joints is not None:
-                self._ghost.update_cfg(urdf_configuration(prepared.urdf, prepared.goal_joints, opening))
+                self.goal_robot.update_cfg(urdf_configuration(prepared.urdf, prepared.goal_joints, opening))
 
     def _fresh_root(self, name: str, old: viser.FrameHandle | None) -> viser.FrameHandle:
         """A new, uniquely named frame replacing ``old`` and everything below it."""
@@ -240,7 +240,7 @@ class SceneView:
         self._robot_root = self._fresh_root("robot", self._robot_root)
         self.robot = ViserUrdf(self._server, urdf, root_node_name=self._robot_root.name)
         self._ghost_root = self._fresh_root("goal_robot", self._ghost_root)
-        self._ghost = ViserUrdf(
+        self.goal_robot = ViserUrdf(
             self._server, urdf, root_node_name=self._ghost_root.name, mesh_color_override=(*GHOST_COLOR, GHOST_OPACITY)
         )
         self._urdf = urdf
