@@ -33,7 +33,8 @@ from gpd_viz.viz.history import RunHistory
 from gpd_viz.viz.scene_view import SceneView, prepare
 from utils import RUN_TIMEOUT, SMALL_VIEWPORT, choose, free_port, needs_chromium, open_page
 
-SAMPLES = 32  # per guide: a run takes seconds here, long enough to switch scenes in the middle of it
+SAMPLES = 8  # per guide
+STEP_DELAY_S = 1.0  # added to each step of the run that a switch interrupts: it lasts a minute or more
 WAIT_S = 120.0
 
 
@@ -263,27 +264,33 @@ def test_a_free_final_sample_is_kept_and_the_message_says_so(served, pages, scen
 
 @needs_chromium
 @pytest.mark.slow
-def test_scene_switch_during_a_run_with_two_clients(served, pages, clean):
+def test_scene_switch_during_a_run_with_two_clients(served, pages, monkeypatch, clean):
     app, _, senders = served
     panel = app.run_panel
     show_scene(app, pages, "tabletop.json", "tabletop")
     senders.threads.clear()
-    # The most samples the panel takes, the second tab's scene list open before the run starts, and a
-    # switch to a joint goal (no IK to solve): the switch comes while the run streams, on a busy machine too.
-    panel.loop.call(lambda: setattr(panel.controls.samples, "value", panel.controls.samples.max))
-    pages[1].bring_to_front()
-    pages[1].get_by_role("combobox", name="Scene").click()
+    # The real planner, each step held back: a run of 64 steps lasts over a minute, so the switch
+    # comes while it streams however fast the machine is.
+    planner_steps = run_panel.diffusion_steps
+
+    def slowed(*args, **kwargs):
+        steps = planner_steps(*args, **kwargs)
+        while True:
+            try:
+                step = next(steps)
+            except StopIteration as done:
+                return done.value
+            time.sleep(STEP_DELAY_S)
+            yield step
+
+    monkeypatch.setattr(run_panel, "diffusion_steps", slowed)
     pages[0].bring_to_front()
     pages[0].get_by_role("button", name="Run").click()
     wait_until(lambda: panel.history is not None and len(panel.history) >= 3, "the run's first steps")
     running = panel.history
-    pages[1].bring_to_front()
-    pages[1].get_by_role("option", name="dresser.json", exact=True).click()
-    for page in pages:
-        page.get_by_text("dresser (dresser.json)").wait_for()
-        page.get_by_text("No run yet").wait_for()
-    assert not running.finished, "the run ended before the switch: the test needs a longer run"
-    panel.loop.call(lambda: setattr(panel.controls.samples, "value", SAMPLES))
+    show_scene(app, pages, "dresser.json", "dresser")
+    assert not running.finished, "the run ended before the switch"
+    monkeypatch.setattr(run_panel, "diffusion_steps", planner_steps)
     assert panel.history is None and panel.exact is None
     time.sleep(2 * run_panel.LIVE_DRAW_INTERVAL)  # anything the old run still had queued is drawn by now
     for page in pages:

@@ -136,6 +136,9 @@ class DrawLoop:
                 self._next_draw = time.monotonic() + (self._interval if throttled else 0.0)
 
     def _frame(self, animation: Iterator[float]) -> None:
+        with self._wake:
+            if self._animation is not animation:  # stopped by a command that ran just before this frame
+                return
         try:
             delay = next(animation)
         except StopIteration:
