@@ -19,6 +19,7 @@ every yielded trajectory starts and ends exactly at start and goal.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -115,5 +116,5 @@ def sample_prior(
     generator: torch.Generator | None = None,
 ) -> torch.Tensor:
     """n unguided samples (n, 7, L) in radians: control points for "polynomial", waypoints for "waypoint"."""
-    *_, last = prior_steps(model, schedule, normalisation, n, start, goal, generator)
+    (last,) = deque(prior_steps(model, schedule, normalisation, n, start, goal, generator), maxlen=1)  # keeps one step
     return last.x
