@@ -506,6 +506,10 @@ def read_run(path) -> tuple[list[Record], dict | None]:
     options = data.get("options")
     if options is not None:
         options.setdefault("clock", "wall")  # written before the clock was an option: it was the wall clock
+        # Written when checkpoints were kept by path: the file there, if it is still there.
+        options["checkpoints"] = {
+            k: v if " sha256:" in v else checkpoint_id(v) for k, v in options.get("checkpoints", {}).items()
+        }
     return [Record(**r) for r in data["records"]], options
 
 
@@ -536,6 +540,18 @@ def run_options(options: Options) -> dict:
         "smooth": options.smooth,
         "gaussian_samples": options.gaussian_samples,
         "gaussian_std": options.gaussian_std,
-        "checkpoints": {k: str(v) for k, v in sorted((options.checkpoints or {}).items())},
+        "checkpoints": {k: checkpoint_id(v) for k, v in sorted((options.checkpoints or {}).items())},
         "clock": str(options.clock),
     }
+
+
+def checkpoint_id(path) -> str:
+    """A checkpoint by its file name and content (``gpd_panda.pt sha256:0123abcd...``), not by where it lies: a run
+    resumes in another checkout with the same checkpoint, and not with another checkpoint of the same name."""
+    import hashlib
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        return str(path)  # compared as given; loading the model reports what is wrong with it
+    return f"{path.name} sha256:{hashlib.sha256(path.read_bytes()).hexdigest()[:16]}"

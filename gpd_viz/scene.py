@@ -187,7 +187,7 @@ _OBSTACLE_FIELDS = {
 
 def _obstacle(r: _Reader, obj: Any, path: str, index: int) -> Obstacle:
     kind = r.get(obj, "type", path)
-    if kind not in _OBSTACLE_FIELDS:
+    if not isinstance(kind, str) or kind not in _OBSTACLE_FIELDS:
         raise r.fail(_join(path, "type"), f"unknown obstacle type {kind!r}; expected one of box, cylinder, sphere")
     unknown = set(obj) - _OBSTACLE_FIELDS[kind]
     if unknown:

@@ -17,13 +17,16 @@ from gpd_viz.bench import (
     format_tables,
     make_tasks,
     paper_tables,
+    read_run,
+    run_options,
     run_tasks,
     success_by_budget,
     success_cell,
     wilson,
 )
+from gpd_viz.diffusion.denoiser import Space
 from gpd_viz.importers import load_problems
-from gpd_viz.planners import Options, Planner, get_planner
+from gpd_viz.planners import DEFAULT_CHECKPOINTS, Options, Planner, get_planner
 
 CUBBY = SCENES / "heldout" / "cubby"
 HARD = SCENES / "hard"
@@ -435,3 +438,20 @@ def test_testset_proof_on_the_cpu_clock_says_so(tmp_path):
     assert meta["solvable_by"] == "rrt-connect 10 s CPU" and meta["proof_time_s"] <= 10
     with pytest.raises(ValueError, match="clock must be one of wall, cpu, got 'gpu'"):
         make_test_set(tmp_path / "x", 1, ("tabletop",), 10.0, progress=False, clock="gpu")
+
+
+def test_run_options_know_a_checkpoint_by_its_content_not_its_path(tmp_path):
+    """A run resumes in another checkout with the same checkpoint, not with another one of the same name."""
+    shipped = DEFAULT_CHECKPOINTS[Space.POLYNOMIAL]
+    copy = tmp_path / "elsewhere" / shipped.name
+    copy.parent.mkdir()
+    copy.write_bytes(shipped.read_bytes())
+    here = run_options(Options(checkpoints={Space.POLYNOMIAL: shipped}))
+    assert run_options(Options(checkpoints={Space.POLYNOMIAL: copy})) == here
+    assert here["checkpoints"]["polynomial"].startswith("gpd_panda.pt sha256:")
+    copy.write_bytes(shipped.read_bytes() + b"\0")
+    assert run_options(Options(checkpoints={Space.POLYNOMIAL: copy})) != here
+    # A file written when checkpoints were kept by absolute path reads as the checkpoint now at that path.
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"options": {**here, "checkpoints": {"polynomial": str(shipped)}}, "records": []}))
+    assert read_run(old)[1] == here

@@ -25,7 +25,8 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT, SCENES
-from utils import components, free_port, steps_per_entity
+from gpd_viz.viz.recorder import FLUSH_TIMEOUT_S
+from utils import components, free_port, steps_per_entity, wait_until
 
 RERUN = Path(sys.executable).with_name("rerun")
 DRESSER = SCENES / "dresser.json"
@@ -49,13 +50,6 @@ def app(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
 def listening(port: int) -> bool:
     with socket.socket() as s:
         return s.connect_ex(("127.0.0.1", port)) == 0
-
-
-def wait_until(condition, what: str, timeout: float = WAIT_S) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < deadline, f"timed out after {timeout:.0f} s waiting for {what}"
-        time.sleep(0.05)
 
 
 @contextlib.contextmanager
@@ -154,7 +148,7 @@ def test_serve_hosts_the_web_viewer_and_keeps_the_run_for_a_late_viewer(tmp_path
             text=True,
         )
     try:
-        wait_until(lambda: "until Ctrl-C" in out.read_text() or process.poll() is not None, "the run")
+        wait_until(lambda: "until Ctrl-C" in out.read_text() or process.poll() is not None, "the run", WAIT_S)
         text = out.read_text()
         assert process.poll() is None, text
         page = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
@@ -242,7 +236,7 @@ def served():
 def run_to_end(app, step_only: bool = False) -> None:
     panel = app.run_panel
     panel.run(step_only)
-    wait_until(lambda: panel.exact is not None, "the run and its exact verdict")
+    wait_until(lambda: panel.exact is not None, "the run and its exact verdict", WAIT_S)
 
 
 @pytest.mark.slow
@@ -255,7 +249,8 @@ def test_the_app_streams_each_run_as_a_recording_of_its_own(served, tmp_path, ca
     with grpc_server(port, received):
         run_to_end(app)
         panel.stitch()
-        wait_until(lambda: any(verdict in panel.controls.message.content for verdict in STITCHED), "the stitching")
+        stitched = lambda: any(verdict in panel.controls.message.content for verdict in STITCHED)  # noqa: E731
+        wait_until(stitched, "the stitching", WAIT_S)
         run_to_end(app)
         time.sleep(1)  # the second run's last chunks
     first, second = sorted(recordings(received), key=lambda store: "/stitch/events" not in components(received, store))
@@ -276,10 +271,17 @@ def test_the_app_streams_each_run_as_a_recording_of_its_own(served, tmp_path, ca
     # The viewer goes away in the middle of a run: a Step opens the recording, the rest is logged into the void.
     with grpc_server(port, tmp_path / "gone.rrd") as viewer:
         panel.run(step_only=True)
-        wait_until(lambda: panel.history is not None and len(panel.history) == 1, "the first step")
+        wait_until(lambda: panel.history is not None and len(panel.history) == 1, "the first step", WAIT_S)
         time.sleep(0.5)
         stop(viewer)
     run_to_end(app)
-    err = capfd.readouterr().err
-    assert f"gpd_viz: streaming to Rerun at {url(port)}: " in err and "missed part of this run" in err, err
+    # The run's closing flush waits (up to FLUSH_TIMEOUT_S) on the severed connection before it tells.
+    err = ""
+
+    def told() -> bool:
+        nonlocal err
+        err += capfd.readouterr().err
+        return f"gpd_viz: streaming to Rerun at {url(port)}: " in err and "missed part of this run" in err
+
+    wait_until(told, "the report of the missed part", FLUSH_TIMEOUT_S + 20)
     assert len(panel.history) == 5

@@ -81,6 +81,7 @@ def test_pose_goal_and_quaternion_normalised():
         (lambda d: d["obstacles"][0].update(size=[1, -2, 1]), "obstacles[0].size[1]", "positive"),
         (lambda d: d["obstacles"][1].update(radius=0), "obstacles[1].radius", "positive"),
         (lambda d: d["obstacles"][2].update(type="cone"), "obstacles[2].type", "unknown obstacle type 'cone'"),
+        (lambda d: d["obstacles"][0].update(type=[]), "obstacles[0].type", "unknown obstacle type []"),
         (lambda d: d["obstacles"][0].update(position=[0, float("nan"), 0]), "obstacles[0].position[1]", "finite"),
         (lambda d: d["obstacles"][0].update(position=[0, "a", 0]), "obstacles[0].position[1]", "number"),
         (lambda d: d["obstacles"][0].update(quaternion_xyzw=[0, 0, 0, 0]), "obstacles[0].quaternion_xyzw", "zero"),

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import errno
 import os
-import socket
 import sys
 import threading
 import time
@@ -31,6 +30,7 @@ from ..importers import Selection, open_problem, problem_labels
 from ..planners import Options, load_model
 from ..scene import JointGoal, Scene, SceneError, load_scene
 from .live import Live
+from .ports import listen_error
 from .run_panel import RunPanel
 from .scene_view import PreparedScene, SceneView, frame_camera, prepare
 
@@ -60,15 +60,12 @@ def check_port_free(host: str, port: int) -> None:
     viser silently moves to the next free port instead, which would leave the printed
     URL (and any bookmark) pointing at whatever already holds the port.
     """
-    try:
-        # create_server sets SO_REUSEADDR like viser's asyncio server does, so a port
-        # in TIME_WAIT counts as free and only a live listener counts as taken.
-        with socket.create_server((host, port)):
-            pass
-    except OSError as e:
-        if e.errno == errno.EADDRINUSE:
-            raise _port_in_use(host, port) from None
-        raise StartupError(f"cannot listen on {host}:{port}: {e.strerror or e}") from None
+    error = listen_error(host, port)
+    if error is None:
+        return
+    if error.errno == errno.EADDRINUSE:
+        raise _port_in_use(host, port)
+    raise StartupError(f"cannot listen on {host}:{port}: {error.strerror or error}")
 
 
 def _port_in_use(host: str, port: int) -> StartupError:
@@ -127,6 +124,9 @@ class App:
         # Per client: the canvas size and camera position it was last framed with.
         self._framed: dict[int, tuple[tuple[int, int], np.ndarray]] = {}
         server.scene.set_up_direction("+z")
+        # Cascaded shadow maps draw the scene three more times a frame: in a browser without a GPU they were
+        # half of its cost (about 0.7 of 1.4 CPU seconds a frame in headless Chromium).
+        server.scene.configure_default_lights(cast_shadow=False)
         # Beside the canvas, not floating over it, so the framed scene is all in view.
         server.gui.main_panel.dock_right()
         self._dropdown = server.gui.add_dropdown("Scene", tuple(choices), initial_value=label)

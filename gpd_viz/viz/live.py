@@ -26,6 +26,7 @@ from urllib.parse import quote, urlsplit
 
 import rerun as rr
 
+from .ports import listen_error
 from .recorder import APPLICATION_ID
 
 SCHEME_PORTS = {"rerun+http": 80, "rerun+https": 443, "rerun": 443}
@@ -54,12 +55,10 @@ def grpc_url(text: str) -> str:
 
 
 def _check_free(host: str, port: int, flag: str) -> None:
-    try:
-        with socket.create_server((host, port)):
-            pass
-    except OSError as e:
-        reason = os.strerror(e.errno) if e.errno else e  # create_server's own text names the address again
-        raise LiveError(f"cannot listen on {host}:{port} ({reason}); pick another port with {flag}") from None
+    error = listen_error(host, port)
+    if error is not None:
+        reason = os.strerror(error.errno) if error.errno else error  # create_server's own text names the address again
+        raise LiveError(f"cannot listen on {host}:{port} ({reason}); pick another port with {flag}")
 
 
 class Live:

@@ -43,6 +43,9 @@ FOCUS_COLOR, DIM_COLOR = (220, 0, 140), (205, 205, 205)
 WINDOW_COLOR, STITCH_COLOR, FINAL_COLOR = (230, 30, 30), (255, 200, 0), (30, 190, 60)
 WAYPOINT_GHOST = (40, 110, 230, 0.45)
 EMPTY = np.zeros((1, 2, 3), dtype=np.float32)  # viser wants at least one segment; hidden nodes hold this
+# Per-vertex from the start for nodes whose colours change per step: viser 1.1 draws a segment node made
+# with one colour in grey once it gets per-vertex colours (when the browser drew it before the update).
+EMPTY_COLORS = np.zeros((1, 2, 3), dtype=np.uint8)
 
 
 def guide_color(index: int) -> tuple[int, int, int]:
@@ -147,13 +150,13 @@ class RunView:
         self._root = scene.add_frame(f"/run_{self._runs}", show_axes=False)
         root = self._root.name
         self._control = scene.add_line_segments(
-            f"{root}/control_polygons", EMPTY, (0, 0, 0), thickness=1.5, thickness_units="screen"
+            f"{root}/control_polygons", EMPTY, EMPTY_COLORS, thickness=1.5, thickness_units="screen"
         )
         self._control_points = scene.add_point_cloud(
-            f"{root}/control_points", EMPTY[0], (0, 0, 0), point_size=0.012, point_shape="circle"
+            f"{root}/control_points", EMPTY[0], EMPTY_COLORS[0], point_size=0.012, point_shape="circle"
         )
         self._paths = scene.add_line_segments(
-            f"{root}/trajectories", EMPTY, (0, 0, 0), thickness=2.0, thickness_units="screen"
+            f"{root}/trajectories", EMPTY, EMPTY_COLORS, thickness=2.0, thickness_units="screen"
         )
         self._best = scene.add_line_segments(f"{root}/best", EMPTY, BEST_COLOR, thickness=5.0, thickness_units="screen")
         self._focused = scene.add_line_segments(

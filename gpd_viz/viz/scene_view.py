@@ -29,6 +29,7 @@ from ..planners import Context, ProblemError
 from ..robot import ARM_JOINTS, Robot, panda_urdf_path
 from ..scene import FINGER_JOINTS, Box, Cylinder, Obstacle, PoseGoal, Scene, SceneError, Sphere
 from ..validity import check_problem
+from .display_meshes import lighten
 
 OBSTACLE_COLORS = {Box: (196, 168, 132), Cylinder: (150, 160, 176), Sphere: (206, 128, 112)}
 GHOST_COLOR = (70, 200, 120)
@@ -52,13 +53,8 @@ def wxyz_from_xyzw(quaternion_xyzw) -> tuple[float, float, float, float]:
     return (w, x, y, z)
 
 
-@functools.lru_cache(maxsize=4)
-def load_urdf(path: str) -> yourdfpy.URDF:
-    """The URDF with its visual meshes; ``package://`` names resolve against the URDF's folder.
-
-    Cached: loading the Panda's meshes takes seconds, and the arm and the goal ghost
-    of every scene share one model (ViserUrdf only reads it, except in ``update_cfg``).
-    """
+def read_urdf(path: str) -> yourdfpy.URDF:
+    """The URDF with its full visual meshes; ``package://`` names resolve against the URDF's folder."""
     folder = Path(path).parent
 
     def resolve(fname: str) -> str:  # yourdfpy passes the name as the keyword ``fname``
@@ -69,6 +65,16 @@ def load_urdf(path: str) -> yourdfpy.URDF:
         return str(folder / fname)
 
     return yourdfpy.URDF.load(path, filename_handler=resolve)
+
+
+@functools.lru_cache(maxsize=4)
+def load_urdf(path: str) -> yourdfpy.URDF:
+    """The URDF as the browser draws it: its visual meshes made light (:func:`lighten`).
+
+    Cached: loading the Panda's meshes takes seconds, and the arm and the goal ghost
+    of every scene share one model (ViserUrdf only reads it, except in ``update_cfg``).
+    """
+    return lighten(read_urdf(path))
 
 
 @dataclass(frozen=True)
