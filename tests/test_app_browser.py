@@ -100,7 +100,10 @@ def page(browser, app_url):
 
 
 def scene_drawn(counts: dict[str, int]) -> bool:
-    return counts["distinct"] >= 40 and counts["std"] >= 15 and counts["ghost"] >= 1000 and counts["obstacles"] >= 4000
+    """Enough of the ghost and the obstacles in view: shares of the image (at 800 x 500, 1,000 and 4,000 pixels),
+    as a smaller tab shows the same scene in fewer pixels."""
+    share = lambda key: counts[key] / counts["pixels"]  # noqa: E731
+    return counts["distinct"] >= 40 and counts["std"] >= 15 and share("ghost") >= 0.0025 and share("obstacles") >= 0.01
 
 
 def open_app(browser, url: str, viewport: dict = VIEWPORT):

@@ -173,6 +173,7 @@ def colour_counts(rgb: np.ndarray) -> dict[str, int]:
         "std": int(rgb.std()),
         "ghost": int(((g > r + 40) & (g > b + 20)).sum()),  # the translucent green goal robot
         "obstacles": int(((r > b + 40) & (r > 100)).sum()),  # tan box, red sphere
+        "pixels": int(r.size),
     }
 
 
