@@ -80,6 +80,14 @@ def grpc_server(port: int, save: Path) -> contextlib.AbstractContextManager[subp
     return rerun_cli(["--serve-grpc", "--port", str(port), "--save", str(save)], port, save.with_suffix(".log"))
 
 
+def received_one(path: Path) -> bool:
+    """``path`` holds one recording with data; False while it is missing or its last frame still half written."""
+    try:
+        return path.exists() and len(recordings(path)) == 1
+    except RuntimeError:  # "Message payload ... exceeds file size": the CLI is still writing it
+        return False
+
+
 def url(port: int) -> str:
     return f"rerun+http://127.0.0.1:{port}/proxy"
 
@@ -159,7 +167,7 @@ def test_serve_hosts_the_web_viewer_and_keeps_the_run_for_a_late_viewer(tmp_path
         with rerun_cli(
             [url(grpc), "--save", str(late), "--port", str(viewer_port)], viewer_port, tmp_path / "late.log"
         ):
-            wait_until(lambda: late.exists() and len(recordings(late)) == 1, "the late viewer to receive the run", 60)
+            wait_until(lambda: received_one(late), "the late viewer to receive the run", 60)
             time.sleep(2)  # the rest of the run after its first chunks
         process.send_signal(signal.SIGINT)
         assert process.wait(30) in (0, 1), out.read_text()
