@@ -6,7 +6,6 @@
 
 import argparse
 import contextlib
-import os
 import sys
 import threading
 from pathlib import Path
@@ -136,11 +135,6 @@ if __name__ == "__main__":
             print("gpd_viz: serving the run to Rerun viewers until Ctrl-C", flush=True)
             with contextlib.suppress(KeyboardInterrupt):
                 threading.Event().wait()
-            # Everything is written (the file was closed after the run); what is left is the served stream,
-            # whose exit-time shutdown has hung for over 30 s after a viewer came and went.
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(code)
         sys.exit(code)
     from gpd_viz.viz.app import main
 

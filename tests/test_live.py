@@ -154,6 +154,9 @@ def test_serve_hosts_the_web_viewer_and_keeps_the_run_for_a_late_viewer(tmp_path
             stdout=log,
             stderr=subprocess.STDOUT,
             text=True,
+            # As from a terminal: a suite started in the background by a shell without job control inherits
+            # SIGINT ignored, and Python then never turns Ctrl-C into KeyboardInterrupt.
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     try:
         wait_until(lambda: "until Ctrl-C" in out.read_text() or process.poll() is not None, "the run", WAIT_S)
