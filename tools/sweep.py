@@ -67,6 +67,7 @@ def main() -> int:
     parser.add_argument("--problems", nargs="+", required=True, metavar="PATH")
     parser.add_argument("--limit", type=int, default=None, help="at most N problems per problem set")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="what budgets count (bench --clock)")
     parser.add_argument("--out", required=True, help="folder for one bench --json file per value")
     parser.add_argument("--png", required=True)
     parser.add_argument("--title", default=None)
@@ -85,6 +86,8 @@ def main() -> int:
                 args.planners,
                 "--workers",
                 str(args.workers),
+                "--clock",
+                args.clock,
                 "--json",
                 str(f),
                 flag,
