@@ -12,6 +12,7 @@ import sys
 import time
 from collections import defaultdict
 
+from .clock import Clock
 from .exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_PROBLEM, EXIT_USAGE
 
 
@@ -287,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     test.add_argument(
         "--clock",
-        choices=("wall", "cpu"),
+        choices=[str(c) for c in Clock],
         default="wall",
         help="what --time-limit counts: wall-clock seconds (default) or CPU seconds of this process",
     )
@@ -324,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--rrt-time", type=float, default=2.0, help="time limit of rrt-connect, s")
     bench.add_argument(
         "--clock",
-        choices=("wall", "cpu"),
+        choices=[str(c) for c in Clock],
         default="wall",
         help="what time limits and recorded times count: wall-clock seconds (default) or each planning "
         "process's CPU seconds, which a loaded machine does not take away",

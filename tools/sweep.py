@@ -20,6 +20,7 @@ from plot_bench import pyplot  # noqa: E402
 
 from gpd_viz import cli  # noqa: E402
 from gpd_viz.bench import read_records, wilson  # noqa: E402
+from gpd_viz.clock import Clock  # noqa: E402
 
 LABELS = {"steps": "diffusion steps T (respaced)", "samples": "samples per guide"}
 
@@ -67,7 +68,7 @@ def main() -> int:
     parser.add_argument("--problems", nargs="+", required=True, metavar="PATH")
     parser.add_argument("--limit", type=int, default=None, help="at most N problems per problem set")
     parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="what budgets count (bench --clock)")
+    parser.add_argument("--clock", choices=[str(c) for c in Clock], default="wall", help="bench --clock")
     parser.add_argument("--out", required=True, help="folder for one bench --json file per value")
     parser.add_argument("--png", required=True)
     parser.add_argument("--title", default=None)

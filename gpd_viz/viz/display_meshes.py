@@ -5,7 +5,7 @@ draws two robots. A browser without a GPU (software WebGL, as on a headless serv
 about a second of CPU per frame on them, which caps a live run at about one frame a second
 and keeps a core busy even while the page sits idle (viser redraws once a second). Baking
 each piece's texture into vertex colours, merging a link's pieces and decimating the large
-ones leaves ~23 k triangles that look the same at the app's scale.
+ones leaves ~22 k triangles that look the same at the app's scale.
 """
 
 from __future__ import annotations
