@@ -61,6 +61,7 @@ def _datagen(args: argparse.Namespace) -> int:
             args.seed,
             args.time_limit,
             args.finger_opening,
+            args.clock,
         )
         t0 = time.perf_counter()
         summary = run(config, args.out, args.workers, args.ray_address, progress=not args.quiet)
@@ -259,6 +260,13 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser")
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--time-limit", type=float, default=1.0, help="OMPL seconds per problem")
+    gen.add_argument(
+        "--clock",
+        choices=[str(c) for c in Clock],
+        default="wall",
+        help="what --time-limit counts: wall-clock seconds (default) or each worker's CPU seconds, so that a "
+        "loaded machine rejects no more problems than a quiet one",
+    )
     gen.add_argument("--finger-opening", type=float, default=0.04)
     gen.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes")
     gen.add_argument(

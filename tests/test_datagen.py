@@ -49,6 +49,27 @@ def test_other_options_refuse_to_mix(tmp_path):
     with pytest.raises(ValueError, match="other options \\(seed differ"):
         prepare(GenConfig(**{**SMALL.__dict__, "seed": 4}), tmp_path)
     prepare(GenConfig(**{**SMALL.__dict__, "scenes": 4}), tmp_path)  # growing the job is fine
+    with pytest.raises(ValueError, match="other options \\(clock differ"):
+        prepare(GenConfig(**{**SMALL.__dict__, "clock": "cpu"}), tmp_path)
+
+
+def test_set_made_before_the_clock_option_resumes_on_the_wall_clock(tmp_path):
+    prepare(SMALL, tmp_path)
+    meta = tmp_path / "dataset.json"
+    data = json.loads(meta.read_text())
+    del data["config"]["clock"]
+    meta.write_text(json.dumps(data))
+    assert prepare(SMALL, tmp_path) == [0, 1]
+    with pytest.raises(ValueError, match="clock differ"):
+        prepare(GenConfig(**{**SMALL.__dict__, "clock": "cpu"}), tmp_path)
+
+
+def test_cpu_clock_generation(tmp_path):
+    config = GenConfig(**{**SMALL.__dict__, "scenes": 1, "clock": "cpu"})
+    summary = run(config, tmp_path, workers=1, progress=False)
+    assert json.loads((tmp_path / "dataset.json").read_text())["config"]["clock"] == "cpu"
+    tried = sum(summary.get(k, 0) for k in ("accepted", "plan_failed", "fit_collides", "jerk"))
+    assert tried + 2 * summary.get("scene_without_tasks", 0) == 2 and summary.get("accepted", 0) >= 1
 
 
 @pytest.mark.parametrize(
@@ -58,6 +79,7 @@ def test_other_options_refuse_to_mix(tmp_path):
         (["--families", "tabletop,kitchen"], "unknown family kitchen"),
         (["--workers", "0"], "--workers: must be positive"),
         (["--out", "/proc/nope"], "cannot write there"),
+        (["--clock", "sundial"], "argument --clock: invalid choice"),
     ],
 )
 def test_bad_options(tmp_path, args, words):

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from .. import bernstein
+from ..clock import Clock
 from ..collision import ExactChecker, SphereChecker
 from ..ompl_planner import plan
 from ..smoothing import fit_path
@@ -47,11 +48,20 @@ def expert_trajectory(
     time_limit: float = 2.0,
     seed: int | None = None,
     degree: int = bernstein.DEGREE,
+    clock: Clock = Clock.WALL,
 ) -> Expert:
-    """Plan from start to goal and turn the path into an accepted polynomial, or say why not."""
+    """Plan from start to goal (``time_limit`` seconds of ``clock``) and turn the path into an accepted
+    polynomial, or say why not."""
     # The raw path only guides the fit, and the fit is judged densely: plan at a coarse step.
     result = plan(
-        checker, start, goal, time_limit=time_limit, seed=seed, resolution=PLAN_RESOLUTION, simplify_limit=0.2
+        checker,
+        start,
+        goal,
+        time_limit=time_limit,
+        seed=seed,
+        resolution=PLAN_RESOLUTION,
+        simplify_limit=0.2,
+        clock=clock,
     )
     if not result.solved:
         return Expert(None, None, "plan_failed")

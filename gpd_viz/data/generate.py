@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..clock import Clock
 from ..ray_cluster import init_ray
 
 FORMAT = "gpd_viz.dataset/1"
@@ -38,8 +39,10 @@ class GenConfig:
     problems_per_scene: int = 12
     shard_size: int = 20  # scenes per shard
     seed: int = 0
-    time_limit: float = 1.0  # s of OMPL per problem
+    time_limit: float = 1.0  # s of OMPL per problem, on `clock`
     finger_opening: float = 0.04
+    # "cpu": the time limit counts the worker's CPU seconds, so a loaded machine rejects no more problems
+    clock: str = "wall"
 
     def __post_init__(self) -> None:
         from .scenegen import FAMILIES
@@ -55,6 +58,7 @@ class GenConfig:
                 raise ValueError(f"--{name.replace('_', '-')}: must be positive, got {getattr(self, name)}")
         if not self.time_limit > 0:
             raise ValueError(f"--time-limit: must be positive, got {self.time_limit}")
+        object.__setattr__(self, "clock", Clock.parse(self.clock, "--clock").value)
 
     @property
     def shards(self) -> int:
@@ -99,7 +103,13 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
             home = homes[k % len(homes)] if homes else None
             start, goal = endpoints(kind, tasks[i], tasks[j], home)
             expert = expert_trajectory(
-                checker, spheres, start, goal, time_limit=config.time_limit, seed=int(rng.integers(2**31 - 1))
+                checker,
+                spheres,
+                start,
+                goal,
+                time_limit=config.time_limit,
+                seed=int(rng.integers(2**31 - 1)),
+                clock=Clock(config.clock),
             )
             if not np.isnan(expert.fit_error):
                 fit_errors.append(expert.fit_error)
@@ -163,7 +173,9 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
             existing = json.loads(meta.read_text())
         except (OSError, json.JSONDecodeError) as e:
             raise ValueError(f"{meta}: unreadable ({e}); remove it or choose another --out") from None
-        old = existing.get("config", {})
+        # an option added since the set was made has its default there
+        old = dataclasses.asdict(GenConfig()) | existing.get("config", {})
+        old["families"] = list(old["families"])
         # `scenes` may grow between runs: finished shards stay valid
         diff = sorted(k for k in wanted["config"] if k != "scenes" and old.get(k) != wanted["config"][k])
         if existing.get("format") != FORMAT or diff:
