@@ -66,7 +66,8 @@ def test_bad_problem_key_lists_names():
     with pytest.raises(SceneError) as e:
         open_problem(CUBBY, "cubby_9999")
     assert str(e.value).startswith(f"{CUBBY}: --problem: no problem 'cubby_9999'; choose a name (cubby_0000, ")
-    assert "(100 in all)) or an index 0-99" in str(e.value)
+    n = len(list(CUBBY.glob("*.json")))
+    assert f"({n} in all)) or an index 0-{n - 1}" in str(e.value)
 
 
 # ----------------------------------------------------------------------------- bad input at start-up
