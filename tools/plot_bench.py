@@ -17,6 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gpd_viz.bench import Record, read_run, success_by_budget  # noqa: E402
+from gpd_viz.planners import PLANNERS  # noqa: E402
 
 
 def pyplot():
@@ -38,8 +39,12 @@ def plot_anytime(records: list[Record], out: Path, title: str, clock: str = "wal
     budgets = np.geomspace(min(0.01, min(times)), max(times) * 1.05, 400)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for planner, share in success_by_budget(records, budgets).items():
-        ax.step(budgets, 100 * share, where="post", label=planner)
+    shares = success_by_budget(records, budgets)
+    known = list(PLANNERS)
+    # one colour per planner in every plot, whatever order the records come in
+    for planner in sorted(shares, key=lambda p: known.index(p) if p in known else len(known)):
+        colour = f"C{known.index(planner) % 10}" if planner in known else None
+        ax.step(budgets, 100 * shares[planner], where="post", label=planner, color=colour)
     problems = len({(r.set, r.problem) for r in records if not r.invalid})
     ax.set(
         xscale="log",
