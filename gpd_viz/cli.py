@@ -233,6 +233,11 @@ def _bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _add_clock(parser: argparse.ArgumentParser, help: str) -> None:
+    """``--clock {wall,cpu}``, wall by default (:mod:`gpd_viz.clock`)."""
+    parser.add_argument("--clock", choices=[str(c) for c in Clock], default=str(Clock.WALL), help=help)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gpd-viz", description="Guided Polynomial Diffusion motion planning")
     commands = parser.add_subparsers(dest="command", required=True, metavar="command")
@@ -260,11 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser")
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--time-limit", type=float, default=1.0, help="OMPL seconds per problem")
-    gen.add_argument(
-        "--clock",
-        choices=[str(c) for c in Clock],
-        default="wall",
-        help="what --time-limit counts: wall-clock seconds (default) or each worker's CPU seconds, so that a "
+    _add_clock(
+        gen,
+        "what --time-limit counts: wall-clock seconds (default) or each worker's CPU seconds, so that a "
         "loaded machine rejects no more problems than a quiet one",
     )
     gen.add_argument("--finger-opening", type=float, default=0.04)
@@ -294,12 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument(
         "--planner", default="rrt-connect", help="OMPL planner for the solvable flag: rrt-connect, bit-star, rrt-star"
     )
-    test.add_argument(
-        "--clock",
-        choices=[str(c) for c in Clock],
-        default="wall",
-        help="what --time-limit counts: wall-clock seconds (default) or CPU seconds of this process",
-    )
+    _add_clock(test, "what --time-limit counts: wall-clock seconds (default) or CPU seconds of this process")
     test.add_argument(
         "--solvable-only",
         action="store_true",
@@ -331,11 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0, help="problem k of each set is planned with seed S + k")
     bench.add_argument("--samples", type=int, default=32, help="samples per guide")
     bench.add_argument("--rrt-time", type=float, default=2.0, help="time limit of rrt-connect, s")
-    bench.add_argument(
-        "--clock",
-        choices=[str(c) for c in Clock],
-        default="wall",
-        help="what time limits and recorded times count: wall-clock seconds (default) or each planning "
+    _add_clock(
+        bench,
+        "what time limits and recorded times count: wall-clock seconds (default) or each planning "
         "process's CPU seconds, which a loaded machine does not take away",
     )
     bench.add_argument("--checkpoint", default=None, help="polynomial checkpoint (default: the shipped one)")

@@ -40,10 +40,10 @@ def plot_anytime(records: list[Record], out: Path, title: str, clock: str = "wal
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     shares = success_by_budget(records, budgets)
-    known = list(PLANNERS)
+    order = {name: i for i, name in enumerate(PLANNERS)}
     # one colour per planner in every plot, whatever order the records come in
-    for planner in sorted(shares, key=lambda p: known.index(p) if p in known else len(known)):
-        colour = f"C{known.index(planner) % 10}" if planner in known else None
+    for planner in sorted(shares, key=lambda p: order.get(p, len(order))):
+        colour = f"C{order[planner] % 10}" if planner in order else None
         ax.step(budgets, 100 * shares[planner], where="post", label=planner, color=colour)
     problems = len({(r.set, r.problem) for r in records if not r.invalid})
     ax.set(
