@@ -518,6 +518,32 @@ def read_records(path) -> list[Record]:
     return read_run(path)[0]
 
 
+def combine_runs(paths: list, renames: dict[str, dict[str, str]] | None = None) -> list[Record]:
+    """The records of several ``bench --json`` files, one list, with planners renamed per file
+    (``renames[path] = {old: new}``, e.g. the waypoint planner run with another model). A (planner, set,
+    problem, seed) found in two files is refused: which of the two would count is not clear."""
+    renames = {str(k): v for k, v in (renames or {}).items()}
+    unknown = sorted(set(renames) - {str(p) for p in paths})
+    if unknown:
+        raise ValueError(f"renames name files that are not read: {', '.join(unknown)}")
+    combined: dict[tuple, tuple[str, Record]] = {}
+    for path in paths:
+        records = read_records(path)
+        names = renames.get(str(path), {})
+        missing = sorted(set(names) - {r.planner for r in records})
+        if missing:
+            raise ValueError(f"{path}: no records of planner(s) {', '.join(missing)} to rename")
+        for r in records:
+            r = dataclasses.replace(r, planner=names.get(r.planner, r.planner))
+            if r.key in combined:
+                raise ValueError(
+                    f"planner {r.planner!r} on {r.set}/{r.problem} (seed {r.seed}) is in both "
+                    f"{combined[r.key][0]} and {path}: rename one file's planner"
+                )
+            combined[r.key] = (str(path), r)
+    return [r for _, r in combined.values()]
+
+
 def write_run(path, records: list[Record], options: dict) -> None:
     """``{"options": ..., "records": [...]}``, replacing ``path`` atomically."""
     import json

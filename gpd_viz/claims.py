@@ -7,6 +7,9 @@ p-value is ``min(1, 2 * P[Binomial(a_only + b_only, 1/2) <= min(a_only, b_only)]
 with the per-problem ratio of total planning times, its median and a distribution-free 95% interval for
 the median (order statistics of the binomial).
 
+C1 and C2 are also checked against ``waypoint-256``: the waypoint planner with a model trained on a 256-step
+schedule, the step count of EDMP and MPD (its records renamed so, ``tools/paper_tables.py --rename``).
+
 A claim *holds* when the test says so at the 5% level in the claimed direction, *does not hold* when it
 says the opposite, and otherwise we *cannot tell* (the problems do not separate the two).
 """
@@ -102,11 +105,15 @@ def speed_verdict(c: Paired) -> str:
 
 # (claim, what it says, the comparisons: (a, b, "success" or "speed"))
 CLAIMS = (
-    ("C1", "guidance works better in polynomial space than in waypoint space", (("gpd", "waypoint", "success"),)),
+    (
+        "C1",
+        "guidance works better in polynomial space than in waypoint space",
+        (("gpd", "waypoint", "success"), ("gpd", "waypoint-256", "success")),
+    ),
     (
         "C2",
         "PD is much faster than GPD, which is much faster than waypoint diffusion",
-        (("pd", "gpd", "speed"), ("gpd", "waypoint", "speed")),
+        (("pd", "gpd", "speed"), ("gpd", "waypoint", "speed"), ("gpd", "waypoint-256", "speed")),
     ),
     ("C3", "stitching with one guide beats a 7-guide ensemble", (("gpds", "gpd-7g", "success"),)),
     ("C4", "stitching needs a good prior: GPDS > PDS > GS", (("gpds", "pds", "success"), ("pds", "gs", "success"))),

@@ -1,12 +1,14 @@
 """The paired comparisons behind the C1-C4 claims table (gpd_viz.claims)."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from conftest import ROOT
-from gpd_viz.bench import Record, read_records
+from gpd_viz.bench import Record, combine_runs, read_records, read_run, write_run
 from gpd_viz.claims import claims_table, mcnemar, median_interval, paired, speed_verdict, success_verdict
 
 
@@ -62,3 +64,34 @@ def test_claims_table_from_the_committed_records():
     assert rows["gpd vs waypoint (success)"].endswith("| holds |")
     assert rows["gpds vs pds (success)"].endswith("| cannot tell |")
     assert rows["pds vs gs (success)"].endswith("| cannot tell |")
+
+
+def test_a_planner_run_with_another_model_is_compared_under_its_new_name(tmp_path):
+    """The waypoint records of a second file (as if run with the T = 256 model) collide with the first file's
+    until renamed; renamed, the claims compare gpd with both waypoint runs."""
+    committed = ROOT / "docs" / "bench" / "heldout_mbm_2026-12-14.json"
+    records, options = read_run(committed)
+    second = tmp_path / "waypoint256.json"
+    write_run(second, [r for r in records if r.planner == "waypoint"], options)
+
+    with pytest.raises(ValueError, match="'waypoint' on .* is in both .*heldout_mbm_2026-12-14.json and .*waypoint256"):
+        combine_runs([committed, second])
+    with pytest.raises(ValueError, match="no records of planner.* gpd to rename"):
+        combine_runs([committed, second], {second: {"gpd": "gpd-2"}})
+    with pytest.raises(ValueError, match="renames name files that are not read"):
+        combine_runs([committed], {second: {"waypoint": "waypoint-256"}})
+
+    combined = combine_runs([committed, second], {second: {"waypoint": "waypoint-256"}})
+    assert len(combined) == len(records) + sum(r.planner == "waypoint" for r in records)
+    rows = {line.split(" | ")[1]: line for line in claims_table(combined).splitlines()[2:]}
+    assert "vs waypoint-256 52.4 [37.7-66.6] on 42" in rows["gpd vs waypoint-256 (success)"]
+    assert "waypoint-256 / gpd time: 3.06x [2.93-3.15] over 42" in rows["gpd vs waypoint-256 (speed)"]
+    assert "not both run" in claims_table(records).split("gpd vs waypoint-256 (success)")[1].splitlines()[0]
+
+    tool = [sys.executable, str(ROOT / "tools" / "paper_tables.py"), str(committed), str(second)]
+    out = subprocess.run([*tool, "--rename", str(second), "waypoint=waypoint-256"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "gpd vs waypoint-256 (success)" in out.stdout and "| waypoint-256 |" in out.stdout
+    for bad, message in ((["--rename", str(second), "waypoint"], "expected OLD=NEW"), ([], "is in both")):
+        out = subprocess.run([*tool, *bad], capture_output=True, text=True)
+        assert out.returncode == 2 and message in out.stderr
