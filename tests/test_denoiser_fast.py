@@ -13,7 +13,7 @@ from utils import SMALL
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
-CHECKPOINTS = [ROOT / "checkpoints" / "gpd_panda.pt", ROOT / "checkpoints" / "waypoint_panda.pt"]
+CHECKPOINTS = [ROOT / "checkpoints" / name for name in ("gpd_panda.pt", "waypoint_panda.pt", "waypoint256_panda.pt")]
 MIXED = ModelConfig(space="waypoint", length=32, base=16, mults=(1, 1, 1))  # lengths 32, 16, 8: convs and matrices
 
 
