@@ -66,6 +66,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="folder whose *.json files the scene dropdown lists (default: %(default)s)",
     )
     parser.add_argument(
+        "--recordings-dir",
+        type=Path,
+        default=Path("recordings"),
+        help="the only folder where the browser's Save button writes recordings (default: %(default)s)",
+    )
+    parser.add_argument(
         "--record",
         type=Path,
         default=None,
@@ -148,5 +154,6 @@ if __name__ == "__main__":
             planner=args.planner,
             problem=args.problem,
             live=live,
+            recordings_dir=args.recordings_dir,
         )
     )

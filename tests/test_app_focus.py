@@ -206,7 +206,8 @@ def test_save_shows_the_focused_sample_and_all_brings_the_batch_back(served, pag
     focus_on(page, app, (g, n))
     assert_only(app, (g, n))
     out = tmp_path / "focused.rrd"
-    panel.loop.call(lambda: setattr(panel.controls.record_path, "value", str(out)))
+    panel.recordings_dir = tmp_path
+    panel.loop.call(lambda: setattr(panel.controls.record_path, "value", out.name))
     page.get_by_role("button", name="Save recording").click()
     page.get_by_text(re.compile("Saved .*focused.rrd")).wait_for()
     shown = {}

@@ -32,6 +32,7 @@ from ..scene import JointGoal, Scene, SceneError, load_scene
 from .live import Live
 from .ports import listen_error
 from .run_panel import RunPanel
+from .saving import is_loopback
 from .scene_view import PreparedScene, SceneView, frame_camera, prepare
 
 
@@ -115,6 +116,7 @@ class App:
         steps: int = 64,
         planner: str = "gpd",
         live: Live | None = None,
+        recordings_dir: Path = Path("recordings"),
     ):
         self._server = server
         self._choices = choices
@@ -132,7 +134,7 @@ class App:
         self._dropdown = server.gui.add_dropdown("Scene", tuple(choices), initial_value=label)
         self._status = server.gui.add_markdown("")
         self._show(prepared, label)
-        self.run_panel = RunPanel(server, self._view, prepared, options, steps, planner, live)
+        self.run_panel = RunPanel(server, self._view, prepared, options, steps, planner, live, recordings_dir)
         self._loop = self.run_panel.loop
         self._loop.call(lambda: self._add_problem(label))
         self._dropdown.on_update(lambda event: self.select(event.target.value))
@@ -225,6 +227,7 @@ def main(
     planner: str = "gpd",
     problem: str | None = None,
     live: Live | None = None,
+    recordings_dir: Path = Path("recordings"),
 ) -> int:
     """Serve the problem (``problem`` of a set: :func:`~gpd_viz.importers.open_problem`) until interrupted,
     streaming every run to ``live`` if given; returns the exit status."""
@@ -250,7 +253,14 @@ def main(
         choices, label = set_choices(selection)
         for error in selection.skipped:
             print(f"gpd_viz: left out of the dropdown: {error}", file=sys.stderr)
-    App(server, choices, label, prepared, options, steps, planner, live)
+    App(server, choices, label, prepared, options, steps, planner, live, recordings_dir)
+    if not is_loopback(host):
+        print(
+            f"gpd_viz: warning: listening on {host}: anyone who can reach port {port} can run plans and save "
+            f"recordings into {recordings_dir}/",
+            file=sys.stderr,
+            flush=True,
+        )
     print(f"gpd_viz: showing {prepared.scene.name} at http://{host}:{port}", flush=True)
     try:
         while True:

@@ -25,7 +25,14 @@ def _hex(rgb: tuple[int, int, int]) -> str:
 
 class Controls:
     def __init__(
-        self, server: viser.ViserServer, steps: int, planner: str, samples: int, seed: int, initial_steps: int
+        self,
+        server: viser.ViserServer,
+        steps: int,
+        planner: str,
+        samples: int,
+        seed: int,
+        initial_steps: int,
+        recordings_dir: str = "recordings",
     ):
         gui = server.gui
         self._gui = gui
@@ -48,8 +55,14 @@ class Controls:
             self.step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="one denoising step")
             self.stitch = gui.add_button("Stitch", icon=viser.Icon.ROUTE, hint="stitch the last steps' samples")
             self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY_FILLED, hint="animate the chosen trajectory")
-            self.record_path = gui.add_text("Recording file", "recordings/run.rrd")
+            self.record_path = gui.add_text(
+                "Recording file", "run.rrd", hint=f"a file name: Save writes it in {recordings_dir}/ on the server"
+            )
+            self.overwrite = gui.add_checkbox("Overwrite", False, hint="Save replaces a recording of that name")
             self.save = gui.add_button("Save recording", icon=viser.Icon.DEVICE_FLOPPY)
+            self.download = gui.add_button(
+                "Download recording", icon=viser.Icon.DOWNLOAD, hint="the recording, to this browser's downloads"
+            )
             self.message = gui.add_markdown("")
         with gui.add_folder("Diffusion step"):
             self.step_slider = gui.add_slider("Step t", 0, steps, 1, steps)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -37,6 +38,7 @@ from .live import Live
 from .recorder import Recorder, entity_name, run_name, write_recording
 from .run_view import RunView
 from .runner import Worker
+from .saving import SaveRefused, recording_path
 from .scene_view import PreparedScene, SceneView, urdf_configuration
 from .stitch_trace import StitchTrace, counted
 
@@ -61,8 +63,10 @@ class RunPanel:
         steps: int,
         planner: str = "gpd",
         live: Live | None = None,
+        recordings_dir: Path = Path("recordings"),
     ):
         self._server, self._scene_view = server, scene_view
+        self.recordings_dir = recordings_dir  # Save writes only here (:mod:`gpd_viz.viz.saving`)
         self._options = options
         self._live = live
         self._recorder: Recorder | None = None  # the run on show, streaming to the live viewer
@@ -82,7 +86,9 @@ class RunPanel:
         self._focus: tuple[int, int] | None = None  # the sample drawn last
         self._focus_jump: tuple[int, int] | None = None  # newly focused: Waypoint goes to its collision, once
         self._focus_plotted: tuple | None = None  # (steps, sample) in the focus plot
-        self.controls = c = Controls(server, steps, planner, options.samples, options.seed, options.steps or steps)
+        self.controls = c = Controls(
+            server, steps, planner, options.samples, options.seed, options.steps or steps, str(recordings_dir)
+        )
         self._run_view = RunView(server, prepared.urdf, prepared.scene.robot.finger_opening)
         self.loop = DrawLoop(self.draw, throttle=lambda: self._busy == "run", interval=LIVE_DRAW_INTERVAL)
         self.set_scene(prepared)
@@ -93,6 +99,7 @@ class RunPanel:
         c.stitch.on_click(lambda _: post(self._stitch))
         c.play.on_click(lambda _: post(self._play))
         c.save.on_click(lambda _: post(self._save))
+        c.download.on_click(lambda event: post(lambda: self._download(event.client)))
         for widget in (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.event, c.focus, c.focus_sample):
             widget.on_update(lambda _: self.loop.want())
         c.focus_sample.on_update(lambda _: post(lambda: setattr(c.focus, "value", NUMBER)))  # a number picks
@@ -408,10 +415,16 @@ class RunPanel:
         if history is None or len(history) == 0:
             self._message("Nothing to save yet: press **Run** first.")
             return
-        path, focus = Path(self.controls.record_path.value), self._focus
+        try:
+            path = recording_path(self.recordings_dir, self.controls.record_path.value, self.controls.overwrite.value)
+        except SaveRefused as e:
+            self._message(f"**Saving refused:** {e}")
+            return
+        focus = self._focus
 
         def write() -> None:  # a file takes seconds: off the loop, which only gets the verdict
             try:
+                path.parent.mkdir(parents=True, exist_ok=True)
                 written = write_recording(path, context, history.guides, history.frames, trace, focus)
             except (OSError, ValueError) as e:
                 _say(f"saving failed: {e}")
@@ -424,6 +437,29 @@ class RunPanel:
             )
 
         threading.Thread(target=write, daemon=True, name="gpd-save").start()
+
+    def _download(self, client: viser.ClientHandle) -> None:
+        """The recording Save would write, sent to the browser that asked: nothing stays on the server's disk."""
+        history, trace, context, focus = self._history, self._trace, self._context, self._focus
+        if history is None or len(history) == 0:
+            self._message("Nothing to download yet: press **Run** first.")
+            return
+        label = f"{self._prepared.scene.name}_{history.planner}_seed{history.seed}"
+
+        def send() -> None:
+            try:
+                with tempfile.TemporaryDirectory(prefix="gpd-download-") as folder:
+                    path = recording_path(Path(folder), label)
+                    written = write_recording(path, context, history.guides, history.frames, trace, focus)
+                    content = written.read_bytes()
+                client.send_file_download(path.name, content, save_immediately=True)
+            except (OSError, ValueError) as e:
+                text = f"**Download failed:** {e}"
+                self.loop.post(lambda: self._message(text))
+                return
+            self.loop.post(lambda: self._message(f"Sent `{path.name}` ({len(content) / 1e6:.1f} MB) to the browser."))
+
+        threading.Thread(target=send, daemon=True, name="gpd-download").start()
 
     # ------------------------------------------------------------------ drawing (on the loop)
 
