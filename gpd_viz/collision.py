@@ -249,8 +249,8 @@ class ExactChecker:
     def collision(self, q) -> str | None:
         """Why configuration q (7,) collides, or None if it does not. Limits are not checked."""
         pb, c, body = self._pb, self.client, self.body
-        for j, value in zip(self._arm, q):
-            pb.resetJointState(body, j, float(value), physicsClientId=c)
+        values = [[float(v)] for v, _ in zip(q, self._arm)]
+        pb.resetJointStatesMultiDof(body, self._arm, values, physicsClientId=c)  # one call, not one per joint
         for held in self._held:
             # the link's URDF frame, not its inertial frame: fields 4 and 5 of getLinkState
             _, _, _, _, link_position, link_orientation = pb.getLinkState(
