@@ -88,14 +88,14 @@ def _datagen(args: argparse.Namespace) -> int:
 
 
 def _testset(args: argparse.Namespace) -> int:
-    from .data.scenegen import FAMILIES, HARD_FAMILIES
-    from .data.testset import make_test_set
+    from .data.scenegen import ALL_FAMILIES
+    from .data.testset import TEST_SEED_BASE, VALIDATION_SEED_BASE, make_test_set
     from .ompl_planner import PLANNERS as OMPL_PLANNERS
 
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
-    unknown = [f for f in families if f not in FAMILIES + HARD_FAMILIES]
+    unknown = [f for f in families if f not in ALL_FAMILIES]
     problem = (
-        f"unknown family {', '.join(unknown)}; choose from {', '.join(FAMILIES + HARD_FAMILIES)}"
+        f"unknown family {', '.join(unknown)}; choose from {', '.join(ALL_FAMILIES)}"
         if unknown
         else "--per-family must be positive"
         if args.per_family <= 0
@@ -117,6 +117,7 @@ def _testset(args: argparse.Namespace) -> int:
         planner=args.planner,
         solvable_only=args.solvable_only,
         clock=args.clock,
+        seed_base=VALIDATION_SEED_BASE if args.validation else TEST_SEED_BASE,
     )
     for family in families:
         print(f"{family}: {solvable.get(family, 0)}/{args.per_family} known solvable")
@@ -262,7 +263,12 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--scenes", type=int, default=5000)
     gen.add_argument("--problems-per-scene", type=int, default=12)
     gen.add_argument("--shard-size", type=int, default=20, help="scenes per shard")
-    gen.add_argument("--families", default="tabletop,cubby,merged_cubby,dresser")
+    gen.add_argument(
+        "--families",
+        default="tabletop,cubby,merged_cubby,dresser",
+        help="any of the plain, hard (_hard) and wide (bookshelf, box, table_pick) families; a hard family's "
+        "problems are task to task between two regions",
+    )
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--time-limit", type=float, default=1.0, help="OMPL seconds per problem")
     _add_clock(
@@ -291,7 +297,13 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument(
         "--families",
         default="tabletop,cubby,merged_cubby,dresser",
-        help="plain: tabletop, cubby, merged_cubby, dresser; hard: the same with _hard",
+        help="plain: tabletop, cubby, merged_cubby, dresser; hard: the same with _hard; "
+        "wide: bookshelf, box, table_pick",
+    )
+    test.add_argument(
+        "--validation",
+        action="store_true",
+        help="a validation set, for tuning and choosing models: seeds apart from every test and training seed",
     )
     test.add_argument("--time-limit", type=float, default=5.0, help="planner seconds for the solvable flag")
     test.add_argument(

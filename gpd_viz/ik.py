@@ -105,7 +105,8 @@ def solve_batch(
     m = positions.shape[0]
     given = torch.zeros(m, 0, 7, **opts) if seeds is None else seeds.to(**opts)
     count = max(options.num_seeds, given.shape[1])
-    random = torch.rand(m, count - given.shape[1], 7, generator=generator, **opts)
+    # drawn in float32 whatever the IK's dtype, so that a float64 solve starts where a float32 one does
+    random = torch.rand(m, count - given.shape[1], 7, generator=generator, device=robot.device).to(robot.dtype)
     q = robot.clamp(torch.cat([given, robot.lower + (robot.upper - robot.lower) * random], dim=1)).reshape(-1, 7)
     target_p = positions.to(**opts).repeat_interleave(count, dim=0)  # (M K, 3)
     target_r = quaternion_xyzw_to_matrix(quaternions_xyzw.to(**opts)).repeat_interleave(count, dim=0)

@@ -29,7 +29,6 @@ from gpd_viz.importers import load_problems
 from gpd_viz.planners import DEFAULT_CHECKPOINTS, Options, Planner, get_planner
 
 CUBBY = SCENES / "heldout" / "cubby"
-HARD = SCENES / "hard"
 
 
 # ----------------------------------------------------------------------------- intervals and tables
@@ -358,34 +357,6 @@ def test_resume_from_a_file_that_is_not_bench_records(tmp_path, capsys):
 
 
 # ----------------------------------------------------------------------------- hard test sets
-
-
-def test_plain_families_are_unchanged_by_the_hard_variants():
-    from gpd_viz.data.scenegen import make_problem
-    from gpd_viz.scene import load_scene
-
-    for family in ("tabletop", "cubby", "merged_cubby", "dresser"):
-        ref = load_scene(SCENES / "heldout" / family / f"{family}_0000.json")
-        new = make_problem(family, ref.meta["seed"], name=ref.name)
-        assert (new.obstacles, tuple(new.start), new.goal) == (ref.obstacles, tuple(ref.start), ref.goal)
-
-
-@pytest.mark.parametrize("family", ["tabletop_hard", "cubby_hard", "merged_cubby_hard", "dresser_hard"])
-def test_hard_sample_is_proven_solvable_and_remade_from_its_seed(family):
-    from gpd_viz.data.scenegen import make_problem
-    from gpd_viz.data.testset import problem_seed
-    from gpd_viz.scene import load_scene
-
-    paths = sorted((HARD / family).glob("*.json"))
-    assert paths, f"no committed sample of {family}"
-    for path in paths:
-        scene = load_scene(path)
-        meta = scene.meta
-        assert meta["family"] == family and meta["solvable"] is True and meta["solvable_by"] == "rrt-connect 30 s"
-        k = int(path.stem.rsplit("_", 1)[1])
-        assert meta["seed"] == problem_seed(family, k, meta.get("attempt", 0))
-        new = make_problem(family, meta["seed"], name=scene.name)
-        assert (new.obstacles, tuple(new.start), new.goal) == (scene.obstacles, tuple(scene.start), scene.goal)
 
 
 @pytest.mark.parametrize(

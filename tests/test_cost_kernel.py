@@ -142,7 +142,8 @@ print("same")
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one CPU")
 def test_threads_split_the_batch_without_changing_a_value():
-    """In its own process: the threading layer's workers stay in the process that starts them."""
+    """In its own process: the threading layer's workers stay in the process that starts them. Bitwise, as
+    one machine computes it: each trajectory is summed by one thread, so no sum changes order."""
     script = THREADS_SCRIPT.format(tests=str(Path(__file__).parent))
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0 and done.stdout.strip() == "same", done.stderr[-2000:]

@@ -40,7 +40,7 @@ def test_generate_resume_and_verify(tmp_path):
     assert prepare(SMALL, out) == [1]
     again = run(SMALL, out, workers=1, progress=False)
     assert again == summary | {"seconds": again["seconds"]} and shard_path(out, 0).stat().st_mtime_ns == kept
-    # generation is deterministic: the remade shard equals the original
+    # generation is deterministic: the remade shard equals the original (bitwise: one machine, one kernel set)
     assert summarise(out)["accepted"] == summary["accepted"]
 
 
@@ -70,6 +70,30 @@ def test_cpu_clock_generation(tmp_path):
     assert json.loads((tmp_path / "dataset.json").read_text())["config"]["clock"] == "cpu"
     tried = sum(summary.get(k, 0) for k in ("accepted", "plan_failed", "fit_collides", "jerk"))
     assert tried + 2 * summary.get("scene_without_tasks", 0) == 2 and summary.get("accepted", 0) >= 1
+
+
+def test_hard_and_wide_families(tmp_path):
+    """A hard family's problems are task to task, as its test problems are; a wide family's scenes stand
+    around the robot, and their polynomials are valid in them."""
+    import torch
+
+    from gpd_viz import bernstein
+    from gpd_viz.collision import ExactChecker
+    from gpd_viz.data.scenegen import make_problem
+
+    config = GenConfig(families=("dresser_hard", "bookshelf"), scenes=2, problems_per_scene=3, seed=2, time_limit=1)
+    summary = run(config, tmp_path, workers=1, progress=False)
+    assert summary.get("accepted", 0) >= 1, summary
+    with np.load(shard_path(tmp_path, 0)) as shard:
+        kinds, ids, alpha, scenes = shard["kind"], shard["scene_id"], shard["alpha"], json.loads(str(shard["scenes"]))
+    assert set(kinds[ids == 0]) <= {"task_task"}  # scene 0 is dresser_hard
+    assert {scenes[str(i)]["name"].rsplit("_", 1)[0] for i in set(ids.tolist())} <= {"dresser_hard", "bookshelf"}
+    for a, sid in zip(alpha, ids):
+        data = dict(scenes[str(sid)], start=a[:, 0].tolist(), goal={"joints": a[:, -1].tolist()})
+        with ExactChecker(scene_from_dict(data)) as checker:
+            assert checker.check_path(bernstein.decode(torch.tensor(a, dtype=torch.float64)).T.numpy()).valid
+    with pytest.raises(ValueError, match="unknown scene family 'kitchen'"):
+        make_problem("kitchen", 0)
 
 
 @pytest.mark.parametrize(
@@ -104,4 +128,4 @@ def test_ray_local_cluster(tmp_path):
     ray.shutdown()
     assert summary["shards"] == 2
     local = run(config, tmp_path / "local", workers=1, progress=False)
-    assert local["accepted"] == summary["accepted"]  # same shards whoever makes them
+    assert local["accepted"] == summary["accepted"]  # same shards whoever makes them, on one machine

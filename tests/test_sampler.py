@@ -86,6 +86,7 @@ def test_colliding_agrees_with_the_sphere_checker(setup):
 
 
 def test_seeded_runs_reproduce(setup):
+    """Bitwise, within one process: another CPU's kernels round differently."""
     first, again = run(setup, PRESETS["7g"], seed=3), run(setup, PRESETS["7g"], seed=3)
     assert all(torch.equal(a.x, b.x) and torch.equal(a.cost, b.cost) for a, b in zip(first, again))
     assert not torch.equal(first[-1].x, run(setup, PRESETS["7g"], seed=4)[-1].x)

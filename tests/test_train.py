@@ -53,6 +53,7 @@ def test_training_reduces_the_loss_and_the_prior_learns_lines(tmp_path):
 
 
 def test_resume_continues_exactly_where_it_stopped(tmp_path):
+    """The resumed losses equal the first run's bitwise: one machine, one process."""
     write_lines(tmp_path / "data", n=64)
     whole = train(SMALL, tmp_path / "data", tmp_path / "whole.pt", steps=40, save_every=10, **FAST)
     first = train(SMALL, tmp_path / "data", tmp_path / "run.pt", steps=20, save_every=10, **FAST)

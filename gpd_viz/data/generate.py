@@ -1,8 +1,9 @@
 """Sharded, resumable, parallel generation of expert trajectories.
 
-A job is a :class:`GenConfig`; scene ``i`` of the job is made from seed
-``(config.seed, i)`` alone, so any shard can be (re)made by any worker, in any
-order, on one machine or on a Ray cluster, with the same result. Shard ``k``
+A job is a :class:`GenConfig`; its families may be any of :data:`~.scenegen.ALL_FAMILIES`, and a
+hard family's problems are task-to-task between two regions, like its test problems. Scene ``i``
+of the job is made from seed ``(config.seed, i)`` alone, so any shard can be (re)made by any
+worker, in any order, on one machine or on a Ray cluster, with the same result. Shard ``k``
 holds scenes ``[k * shard_size, (k + 1) * shard_size)`` and is written
 atomically (temporary file, then rename): a restarted job skips finished
 shards and loses nothing but the shards in flight.
@@ -45,13 +46,13 @@ class GenConfig:
     clock: str = "wall"
 
     def __post_init__(self) -> None:
-        from .scenegen import FAMILIES
+        from .scenegen import ALL_FAMILIES
 
-        unknown = [f for f in self.families if f not in FAMILIES]
+        unknown = [f for f in self.families if f not in ALL_FAMILIES]
         if unknown or not self.families:
             raise ValueError(
                 f"--families: unknown family {', '.join(unknown) or '(none given)'}; "
-                f"expected some of {', '.join(FAMILIES)}"
+                f"expected some of {', '.join(ALL_FAMILIES)}"
             )
         for name in ("scenes", "problems_per_scene", "shard_size"):
             if getattr(self, name) <= 0:
@@ -75,7 +76,7 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
     from ..robot import Robot
     from ..scene import JointGoal, RobotSetup, Scene
     from .expert import expert_trajectory
-    from .scenegen import KINDS, endpoints, family_scene, neutral, task_configs
+    from .scenegen import HARD_FAMILIES, KINDS, endpoints, family_scene, neutral, solve_targets
 
     rng = np.random.default_rng([config.seed, scene_index])
     family = config.families[scene_index % len(config.families)]
@@ -90,16 +91,19 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
     )
     with ExactChecker(scene, robot) as checker:
         spheres = SphereChecker(scene, robot)
-        tasks = task_configs(targets, checker, rng, count=config.problems_per_scene + 1)
+        solved = solve_targets(targets, checker, rng, count=config.problems_per_scene + 1)
+        tasks, regions = [q for q, _ in solved], [t.region for _, t in solved]
         homes = [
             q for q in (neutral(rng) for _ in range(config.problems_per_scene)) if checker.config_problem(q) is None
         ]
-        if len(tasks) < 2:
+        hard = family in HARD_FAMILIES  # as their test problems: task to task, between two regions
+        if len(tasks) < 2 or (hard and len(set(regions)) < 2):
             stats["scene_without_tasks"] += 1
             return
+        pairs = [(a, b) for a in range(len(tasks)) for b in range(len(tasks)) if regions[a] != regions[b]]
         for k in range(config.problems_per_scene):
-            kind = KINDS[k % len(KINDS)] if homes else "task_task"
-            i, j = rng.choice(len(tasks), size=2, replace=False)
+            kind = "task_task" if hard or not homes else KINDS[k % len(KINDS)]
+            i, j = pairs[rng.integers(len(pairs))] if hard else rng.choice(len(tasks), size=2, replace=False)
             home = homes[k % len(homes)] if homes else None
             start, goal = endpoints(kind, tasks[i], tasks[j], home)
             expert = expert_trajectory(

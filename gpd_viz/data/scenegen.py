@@ -11,50 +11,24 @@ The ``*_hard`` families are the same scenes made tighter (narrower, deeper cubby
 cells; deeper dressers with drawers pulled out less; more and taller objects on
 the table), and their problems are always task-to-task between two different
 regions (cubby cells, open drawers, table halves). Their random draws are the
-same calls as the plain families', so the plain families are unchanged.
+same calls as the plain families', so the plain families are unchanged. The wide
+families (:mod:`.wide_families`: bookshelf, box, table_pick) stand all around the robot.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ..collision import ExactChecker
-from ..geometry import matrix_to_quaternion_xyzw
 from ..robot import READY, Robot
-from ..scene import Box, Cylinder, JointGoal, Obstacle, RobotSetup, Scene
+from ..scene import Cylinder, JointGoal, Obstacle, RobotSetup, Scene
+from .placing import GRASP_DEPTH, Target, box, down, quat, rz
+from .wide_families import WIDE_FAMILIES, bookshelf, open_box, table_pick
 
 FAMILIES = ("tabletop", "cubby", "merged_cubby", "dresser")
 HARD_FAMILIES = ("tabletop_hard", "cubby_hard", "merged_cubby_hard", "dresser_hard")
-
-
-@dataclass(frozen=True)
-class Target:
-    position: np.ndarray  # (3,) hand position
-    rotation: np.ndarray  # (3, 3) hand orientation, columns = hand axes in the world
-    region: int = 0  # the cubby cell, open drawer or table half it lies in
-
-
-def _rz(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _quat(rotation: np.ndarray) -> tuple[float, ...]:
-    return tuple(float(v) for v in matrix_to_quaternion_xyzw(torch.as_tensor(rotation, dtype=torch.float64)))
-
-
-def _box(name: str, center, size, yaw: float = 0.0) -> Box:
-    return Box(name, tuple(float(v) for v in center), _quat(_rz(yaw)), tuple(float(v) for v in size))
-
-
-_DOWN = np.diag([1.0, -1.0, -1.0])  # hand z (the approach axis) pointing down
-
-
-def _down(yaw: float) -> np.ndarray:
-    return _rz(yaw) @ _DOWN
+ALL_FAMILIES = FAMILIES + HARD_FAMILIES + WIDE_FAMILIES
 
 
 # ----------------------------------------------------------------------------- families
@@ -76,7 +50,7 @@ def tabletop(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacl
     obstacles: list[Obstacle] = []
     for k, (x0, x1, y0, y1) in enumerate(surfaces):
         obstacles.append(
-            _box(f"table{k}", ((x0 + x1) / 2, (y0 + y1) / 2, height - thickness / 2), (x1 - x0, y1 - y0, thickness))
+            box(f"table{k}", ((x0 + x1) / 2, (y0 + y1) / 2, height - thickness / 2), (x1 - x0, y1 - y0, thickness))
         )
     footprints: list[tuple[float, float, float]] = []  # x, y, radius of each object on the table
     spacing, tallest = (0.12, 0.45) if hard else (0.18, 0.35)
@@ -103,7 +77,7 @@ def tabletop(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacl
             footprints.append((x, y, radius))
         else:
             sx, sy, sz = rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.15), rng.uniform(0.05, tallest)
-            obstacles.append(_box(f"object{k}", (x, y, height + sz / 2), (sx, sy, sz), rng.uniform(-np.pi, np.pi)))
+            obstacles.append(box(f"object{k}", (x, y, height + sz / 2), (sx, sy, sz), rng.uniform(-np.pi, np.pi)))
             footprints.append((x, y, np.hypot(sx, sy) / 2))
     targets = []
     for _ in range(40):
@@ -111,9 +85,8 @@ def tabletop(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacl
         x, y = rng.uniform(x0 + 0.05, x1 - 0.05), rng.uniform(y0 + 0.05, y1 - 0.05)
         if not 0.3 < np.hypot(x, y) < 0.8 or any(np.hypot(x - fx, y - fy) < fr + 0.08 for fx, fy, fr in footprints):
             continue
-        # the hand frame sits 0.105 m behind the fingertips (panda_grasptarget)
-        z = height + rng.uniform(0.01, 0.12) + 0.105
-        targets.append(Target(np.array([x, y, z]), _down(rng.uniform(-np.pi, np.pi)), int(y > 0)))
+        z = height + rng.uniform(0.01, 0.12) + GRASP_DEPTH
+        targets.append(Target(np.array([x, y, z]), down(rng.uniform(-np.pi, np.pi)), int(y > 0)))
     return obstacles, targets
 
 
@@ -146,8 +119,8 @@ def cubby(rng: np.random.Generator, merged: bool = False, hard: bool = False) ->
     ]
     if not merged:
         parts.append(("divider", (cx, cy, (bottom + top) / 2), (depth, t, height)))
-    rot = _rz(yaw)
-    obstacles = [_box(name, rot @ np.array(c), s, yaw) for name, c, s in parts]
+    rot = rz(yaw)
+    obstacles = [box(name, rot @ np.array(c), s, yaw) for name, c, s in parts]
     cells_y = [(right, left)] if merged else [(right, cy), (cy, left)]
     cells_z = [(bottom, shelf), (shelf, top)]
     targets = []
@@ -163,7 +136,7 @@ def cubby(rng: np.random.Generator, merged: bool = False, hard: bool = False) ->
         roll = rng.choice([0.0, np.pi / 2])
         c, s = np.cos(roll), np.sin(roll)
         hand = forward @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        targets.append(Target(rot @ np.array([x, y, z]) - 0.105 * hand[:, 2], hand, int(2 * cz_k + cy_k)))
+        targets.append(Target(rot @ np.array([x, y, z]) - GRASP_DEPTH * hand[:, 2], hand, int(2 * cz_k + cy_k)))
     return obstacles, targets
 
 
@@ -222,13 +195,13 @@ def dresser(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle
             (x0 + wall, x0 + min(d, out + 0.05) - wall, y0 + gap + wall, y1 - gap - wall, z0 + gap + wall)
         )
     # Dresser frame to world: x points away from the robot along `yaw`, front at `distance`.
-    rot = _rz(yaw)
+    rot = rz(yaw)
     origin = rot @ np.array([distance, 0.0, 0.0])
 
     def to_world(p) -> np.ndarray:
         return origin + rot @ np.array(p)
 
-    obstacles = [_box(name, to_world(c), s, yaw) for name, c, s in parts]
+    obstacles = [box(name, to_world(c), s, yaw) for name, c, s in parts]
     targets = []
     for _ in range(40):
         region = rng.integers(len(drawers_open))
@@ -237,15 +210,18 @@ def dresser(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle
             continue
         p = (rng.uniform(x0 + 0.03, x1 - 0.03), rng.uniform(y0 + 0.04, y1 - 0.04), z_floor + rng.uniform(0.01, 0.1))
         targets.append(
-            Target(to_world(p) + np.array([0.0, 0.0, 0.105]), _down(rng.uniform(-np.pi, np.pi)), int(region))
+            Target(to_world(p) + np.array([0.0, 0.0, GRASP_DEPTH]), down(rng.uniform(-np.pi, np.pi)), int(region))
         )
     return obstacles, targets
 
 
 def family_scene(family: str, rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
     base, hard = family.removesuffix("_hard"), family.endswith("_hard")
-    if family not in FAMILIES + HARD_FAMILIES:
-        raise ValueError(f"unknown scene family {family!r}; expected one of {', '.join(FAMILIES + HARD_FAMILIES)}")
+    if family not in ALL_FAMILIES:
+        raise ValueError(f"unknown scene family {family!r}; expected one of {', '.join(ALL_FAMILIES)}")
+    wide = {"bookshelf": bookshelf, "box": open_box, "table_pick": table_pick}
+    if family in wide:
+        return wide[family](rng)
     if base == "tabletop":
         return tabletop(rng, hard)
     if base in ("cubby", "merged_cubby"):
@@ -261,33 +237,45 @@ def neutral(rng: np.random.Generator) -> tuple[float, ...]:
     return tuple(float(v) for v in np.array(READY) + rng.uniform(0.0, 0.25, 7))
 
 
-def task_configs(
+def solve_targets(
     targets: list[Target], checker: ExactChecker, rng: np.random.Generator, count: int, seeds_per_target: int = 12
-) -> list[tuple[float, ...]]:
-    """Collision-free IK solutions (nearest the ready pose) for up to ``count`` targets.
+) -> list[tuple[tuple[float, ...], Target]]:
+    """Collision-free IK solutions (nearest the ready pose) for up to ``count`` targets, each with its target.
 
-    All targets are solved in one IK batch; solutions are then judged by the exact checker.
+    All targets are solved in one IK batch in float64, then rounded to float32: float32 iterations drift
+    apart by up to 1e-5 rad between CPUs' kernels, and so would the decisions taken on them (which seed
+    converged, which solution is nearest, which collides); in float64 the drift is far below float32's
+    rounding, so the same seed gives the same problem on any CPU. Solutions are then judged by the exact
+    checker.
     """
     if not targets:
         return []
-    robot = checker.robot
+    robot = Robot(checker.robot.urdf, checker.robot.finger_opening, dtype=torch.float64)
     order = rng.permutation(len(targets))
     positions = torch.tensor(np.array([targets[k].position for k in order]), dtype=robot.dtype)
-    quats = torch.tensor([_quat(targets[k].rotation) for k in order], dtype=robot.dtype)
+    quats = torch.tensor([quat(targets[k].rotation) for k in order], dtype=robot.dtype)
     ready = torch.tensor(READY, dtype=robot.dtype)
     seeds = ready.expand(len(order), 1, 7)
     generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
     q, done = robot.ik_batch(positions, quats, seeds=seeds, num_seeds=seeds_per_target, generator=generator)
     out = []
-    for solutions, converged in zip(q, done):
+    for target, solutions, converged in zip(order, q, done):
         candidates = solutions[converged]
         for k in (candidates - ready).abs().sum(-1).argsort().tolist():
-            if checker.config_problem(candidates[k].double().numpy()) is None:
-                out.append(tuple(float(v) for v in candidates[k]))
+            config = tuple(float(v) for v in candidates[k].float())  # what a problem stores, and is judged
+            if checker.config_problem(config) is None:
+                out.append((config, targets[target]))
                 break
         if len(out) == count:
             break
     return out
+
+
+def task_configs(
+    targets: list[Target], checker: ExactChecker, rng: np.random.Generator, count: int, seeds_per_target: int = 12
+) -> list[tuple[float, ...]]:
+    """The configurations of :func:`solve_targets`."""
+    return [config for config, _ in solve_targets(targets, checker, rng, count, seeds_per_target)]
 
 
 KINDS = ("task_task", "neutral_task", "task_neutral")  # motions in the data: between tasks, from / to neutral

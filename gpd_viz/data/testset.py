@@ -6,7 +6,8 @@ time (a known-solvable problem; ``false`` means not known). With ``solvable_only
 hard sets: every problem proven solvable), a problem not proven is replaced by the next
 attempt's seed, up to :data:`MAX_ATTEMPTS`; ``meta.attempt`` says which one was kept.
 Training scenes use ``(seed, index)`` seed sequences; these use plain integers from
-``TEST_SEED_BASE`` (see :func:`problem_seed`).
+``TEST_SEED_BASE`` (see :func:`problem_seed`), and validation sets, for tuning and choosing models
+without touching any benchmark set, from ``VALIDATION_SEED_BASE``.
 """
 
 from __future__ import annotations
@@ -20,22 +21,23 @@ from ..clock import Clock
 from ..collision import ExactChecker
 from ..ompl_planner import PLANNERS, plan
 from ..scene import Scene, save_scene
-from .scenegen import FAMILIES, HARD_FAMILIES, make_problem
+from .scenegen import ALL_FAMILIES, FAMILIES, make_problem
 
 TEST_SEED_BASE = 10_000_000
+VALIDATION_SEED_BASE = 50_000_000  # above every test seed (20 attempts of 11 families end below 31,100,000)
 MAX_ATTEMPTS = 20
 
 
-def problem_seed(family: str, k: int, attempt: int = 0) -> int:
+def problem_seed(family: str, k: int, attempt: int = 0, base: int = TEST_SEED_BASE) -> int:
     """The seed of problem ``k`` of ``family``; attempts after the first are 1,000,000 apart."""
-    return TEST_SEED_BASE + (FAMILIES + HARD_FAMILIES).index(family) * 100_000 + k + attempt * 1_000_000
+    return base + ALL_FAMILIES.index(family) * 100_000 + k + attempt * 1_000_000
 
 
 def _attempt(
-    family: str, k: int, attempt: int, time_limit: float, planner: str, solvable_only: bool, clock: Clock
+    family: str, k: int, attempt: int, time_limit: float, planner: str, solvable_only: bool, clock: Clock, base: int
 ) -> Scene | None:
     """One problem with its solvable flag; None when this seed gives no valid start and goal."""
-    seed = problem_seed(family, k, attempt)
+    seed = problem_seed(family, k, attempt, base)
     try:
         scene = make_problem(family, seed, name=f"{family}_{k:04d}")
     except RuntimeError:
@@ -54,6 +56,8 @@ def _attempt(
     }
     if attempt:
         meta["attempt"] = attempt
+    if base != TEST_SEED_BASE:
+        meta["seed_base"] = base
     return Scene(scene.name, scene.obstacles, scene.start, scene.goal, scene.robot, meta=meta)
 
 
@@ -66,9 +70,11 @@ def make_test_set(
     planner: str = "rrt-connect",
     solvable_only: bool = False,
     clock: Clock | str = Clock.WALL,
+    seed_base: int = TEST_SEED_BASE,
 ) -> dict[str, int]:
     """Write ``out/<family>/<family>_NNNN.json``; skips files already there (so a rerun resumes).
-    ``time_limit`` counts seconds of ``clock`` (:mod:`gpd_viz.clock`).
+    ``time_limit`` counts seconds of ``clock`` (:mod:`gpd_viz.clock`); ``seed_base`` is
+    ``VALIDATION_SEED_BASE`` for a validation set.
 
     Returns the known-solvable count per family.
     """
@@ -88,7 +94,7 @@ def make_test_set(
         path.parent.mkdir(parents=True, exist_ok=True)
         if not path.exists():
             for attempt in range(MAX_ATTEMPTS if solvable_only else 1):
-                scene = _attempt(family, k, attempt, time_limit, planner, solvable_only, clock)
+                scene = _attempt(family, k, attempt, time_limit, planner, solvable_only, clock, seed_base)
                 if scene is not None and (scene.meta["solvable"] or not solvable_only):
                     break
                 rejected += 1
