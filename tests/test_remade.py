@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 
 from conftest import SCENES
-from gpd_viz.data.generate import GenConfig
+from gpd_viz.data.generate import GenConfig, _usable_scene
 from gpd_viz.data.scenegen import ALL_FAMILIES, FAMILIES, HARD_FAMILIES, family_scene, make_problem
-from gpd_viz.data.testset import problem_seed
+from gpd_viz.data.testset import VALIDATION_SEED_BASE, problem_seed
 from gpd_viz.data.wide_families import WIDE_FAMILIES
+from gpd_viz.robot import Robot
 from gpd_viz.scene import Scene, load_scene
 
 pytestmark = pytest.mark.remade
@@ -56,6 +57,15 @@ def test_hard_sample_is_proven_solvable_and_remade_from_its_seed(family):
         k = int(path.stem.rsplit("_", 1)[1])
         assert meta["seed"] == problem_seed(family, k, meta.get("attempt", 0))
         assert_same_problem(make_problem(family, meta["seed"], name=scene.name), scene)
+
+
+@pytest.mark.parametrize("family", ALL_FAMILIES)
+def test_validation_problems_are_remade_from_their_seeds(family):
+    """The validation set (tuning and model choice) comes from seeds of its own."""
+    ref = load_scene(SCENES / "validation" / family / f"{family}_0000.json")
+    seed = problem_seed(family, 0, ref.meta.get("attempt", 0), VALIDATION_SEED_BASE)
+    assert ref.meta["seed"] == seed and ref.meta["seed_base"] == VALIDATION_SEED_BASE
+    assert_same_problem(make_problem(family, seed, name=ref.name), ref)
 
 
 def test_bitwise_the_same_within_one_process():
@@ -98,18 +108,25 @@ def _obstacle_key(obstacles) -> tuple:
 
 def test_no_training_scene_equals_a_test_scene():
     """Training scenes come from seed sequences (seed, index), test problems from plain integers: the first
-    scenes of a data set of every family share no obstacle layout with any committed test problem."""
+    scenes of a data set of every family share no obstacle layout with any committed test or validation problem."""
     tests = {
         _obstacle_key(load_scene(path).obstacles)
-        for folder in ("heldout", "hard_sets", "hard")
+        for folder in ("heldout", "hard_sets", "hard", "validation")
         for path in (SCENES / folder).rglob("*.json")
     }
-    assert len(tests) > 1500
+    assert len(tests) > 1800
     config = GenConfig(families=ALL_FAMILIES, scenes=20 * len(ALL_FAMILIES))
-    for index in range(config.scenes):
+    for index in range(config.scenes):  # first draws: most scenes of a data set
         family = config.families[index % len(config.families)]
         obstacles, _ = family_scene(family, np.random.default_rng([config.seed, index]))
         assert _obstacle_key(obstacles) not in tests, f"training scene {index} ({family}) is a test scene"
+    robot = Robot()
+    for index in range(len(ALL_FAMILIES)):  # the draws datagen keeps, after any redraws
+        family = config.families[index]
+        found = _usable_scene(config, family, family, np.random.default_rng([config.seed, index]), robot)
+        if found is not None:
+            found[1].close()
+            assert _obstacle_key(found[0].obstacles) not in tests, f"training scene {index} ({family}) is a test scene"
     # and the check can fail: a test problem's own first scene is found
     ref = load_scene(SCENES / "heldout" / "dresser" / "dresser_0000.json")
     remade = make_problem("dresser", ref.meta["seed"])

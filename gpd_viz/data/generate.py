@@ -70,36 +70,50 @@ def shard_path(out: Path, index: int) -> Path:
     return out / f"shard_{index:05d}.npz"
 
 
-def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_errors: list):
-    """Yield (scene, kind, Expert) for the problems of one scene."""
-    from ..collision import ExactChecker, SphereChecker
-    from ..robot import Robot
-    from ..scene import JointGoal, RobotSetup, Scene
-    from .expert import expert_trajectory
-    from .scenegen import HARD_FAMILIES, KINDS, endpoints, family_scene, neutral, solve_targets
+SCENE_TRIES = 10  # draws per scene index: a crowded draw may leave no free, reachable targets (hard tabletops)
 
-    rng = np.random.default_rng([config.seed, scene_index])
-    family = config.families[scene_index % len(config.families)]
-    obstacles, targets = family_scene(family, rng)
-    robot = Robot(finger_opening=config.finger_opening)
-    scene = Scene(
-        f"{family}_{scene_index}",
-        tuple(obstacles),
-        (0.0,) * 7,
-        JointGoal((0.0,) * 7),
-        RobotSetup(None, config.finger_opening),
-    )
-    with ExactChecker(scene, robot) as checker:
-        spheres = SphereChecker(scene, robot)
+
+def _usable_scene(config: GenConfig, family: str, name: str, rng: np.random.Generator, robot):
+    """The first of up to :data:`SCENE_TRIES` draws of ``family`` that gives two tasks (from two regions, for a
+    hard family): (scene, its open exact checker, tasks, their regions, neutral configurations), or None."""
+    from ..collision import ExactChecker
+    from ..scene import JointGoal, RobotSetup, Scene
+    from .scenegen import HARD_FAMILIES, family_scene, neutral, solve_targets
+
+    for _ in range(SCENE_TRIES):
+        obstacles, targets = family_scene(family, rng)
+        zero = (0.0,) * 7
+        scene = Scene(name, tuple(obstacles), zero, JointGoal(zero), RobotSetup(None, config.finger_opening))
+        checker = ExactChecker(scene, robot)
         solved = solve_targets(targets, checker, rng, count=config.problems_per_scene + 1)
         tasks, regions = [q for q, _ in solved], [t.region for _, t in solved]
         homes = [
             q for q in (neutral(rng) for _ in range(config.problems_per_scene)) if checker.config_problem(q) is None
         ]
+        if len(tasks) >= 2 and (family not in HARD_FAMILIES or len(set(regions)) >= 2):
+            return scene, checker, tasks, regions, homes
+        checker.close()
+    return None
+
+
+def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_errors: list):
+    """Yield (scene, kind, Expert) for the problems of one scene."""
+    from ..collision import SphereChecker
+    from ..robot import Robot
+    from .expert import expert_trajectory
+    from .scenegen import HARD_FAMILIES, KINDS, endpoints
+
+    rng = np.random.default_rng([config.seed, scene_index])
+    family = config.families[scene_index % len(config.families)]
+    robot = Robot(finger_opening=config.finger_opening)
+    found = _usable_scene(config, family, f"{family}_{scene_index}", rng, robot)
+    if found is None:
+        stats["scene_without_tasks"] += 1
+        return
+    scene, checker, tasks, regions, homes = found
+    with checker:
+        spheres = SphereChecker(scene, robot)
         hard = family in HARD_FAMILIES  # as their test problems: task to task, between two regions
-        if len(tasks) < 2 or (hard and len(set(regions)) < 2):
-            stats["scene_without_tasks"] += 1
-            return
         pairs = [(a, b) for a in range(len(tasks)) for b in range(len(tasks)) if regions[a] != regions[b]]
         for k in range(config.problems_per_scene):
             kind = "task_task" if hard or not homes else KINDS[k % len(KINDS)]
