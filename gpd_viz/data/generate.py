@@ -80,9 +80,9 @@ def _usable_scene(config: GenConfig, family: str, name: str, rng: np.random.Gene
     from ..scene import JointGoal, RobotSetup, Scene
     from .scenegen import HARD_FAMILIES, family_scene, neutral, solve_targets
 
+    zero = (0.0,) * 7
     for _ in range(SCENE_TRIES):
         obstacles, targets = family_scene(family, rng)
-        zero = (0.0,) * 7
         scene = Scene(name, tuple(obstacles), zero, JointGoal(zero), RobotSetup(None, config.finger_opening))
         checker = ExactChecker(scene, robot)
         solved = solve_targets(targets, checker, rng, count=config.problems_per_scene + 1)

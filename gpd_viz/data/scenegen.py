@@ -24,7 +24,7 @@ from ..collision import ExactChecker
 from ..robot import READY, Robot
 from ..scene import Cylinder, JointGoal, Obstacle, RobotSetup, Scene
 from .placing import GRASP_DEPTH, Target, box, down, quat, rz
-from .wide_families import WIDE_FAMILIES, bookshelf, open_box, table_pick
+from .wide_families import WIDE_FAMILIES, WIDE_SCENES
 
 FAMILIES = ("tabletop", "cubby", "merged_cubby", "dresser")
 HARD_FAMILIES = ("tabletop_hard", "cubby_hard", "merged_cubby_hard", "dresser_hard")
@@ -219,9 +219,8 @@ def family_scene(family: str, rng: np.random.Generator) -> tuple[list[Obstacle],
     base, hard = family.removesuffix("_hard"), family.endswith("_hard")
     if family not in ALL_FAMILIES:
         raise ValueError(f"unknown scene family {family!r}; expected one of {', '.join(ALL_FAMILIES)}")
-    wide = {"bookshelf": bookshelf, "box": open_box, "table_pick": table_pick}
-    if family in wide:
-        return wide[family](rng)
+    if family in WIDE_SCENES:
+        return WIDE_SCENES[family](rng)
     if base == "tabletop":
         return tabletop(rng, hard)
     if base in ("cubby", "merged_cubby"):

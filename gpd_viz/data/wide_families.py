@@ -17,8 +17,6 @@ import numpy as np
 from ..scene import Cylinder, Obstacle
 from .placing import GRASP_DEPTH, Target, box, down, ry, rz, side
 
-WIDE_FAMILIES = ("bookshelf", "box", "table_pick")
-
 SHOULDER = np.array([0.0, 0.0, 0.333])  # the Panda's second joint: reach is measured from here
 REACH = 0.85  # m from the shoulder to the hand frame, a little short of the arm's full stretch
 
@@ -209,3 +207,7 @@ def table_pick(rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
         if _reachable(p):
             targets.append(Target(p, down(rng.uniform(-np.pi, np.pi)), int(spot[1] > 0)))
     return obstacles, targets
+
+
+WIDE_SCENES = {"bookshelf": bookshelf, "box": open_box, "table_pick": table_pick}  # family -> its scene maker
+WIDE_FAMILIES = tuple(WIDE_SCENES)
