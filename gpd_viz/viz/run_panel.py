@@ -19,7 +19,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -410,22 +410,30 @@ class RunPanel:
         yield PLAY_HOLD_SECONDS
         robot.update_cfg(urdf_configuration(urdf, self._prepared.scene.start, opening))
 
-    def _save(self) -> None:
-        history, trace, context = self._history, self._trace, self._context
+    def _kept_run_writer(self, verb: str) -> Callable[[Path], Path] | None:
+        """A function writing the run on show (as it is now, focus included) to a path and returning the path,
+        or None, with a message, when there is no run to ``verb``."""
+        history, trace, context, focus = self._history, self._trace, self._context, self._focus
         if history is None or len(history) == 0:
-            self._message("Nothing to save yet: press **Run** first.")
+            self._message(f"Nothing to {verb} yet: press **Run** first.")
+            return None
+        return lambda path: write_recording(path, context, history.guides, history.frames, trace, focus)
+
+    def _save(self) -> None:
+        write_to = self._kept_run_writer("save")
+        if write_to is None:
             return
         try:
             path = recording_path(self.recordings_dir, self.controls.record_path.value, self.controls.overwrite.value)
         except SaveRefused as e:
             self._message(f"**Saving refused:** {e}")
             return
-        focus = self._focus
+        history = self._history
 
         def write() -> None:  # a file takes seconds: off the loop, which only gets the verdict
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                written = write_recording(path, context, history.guides, history.frames, trace, focus)
+                written = write_to(path)
             except (OSError, ValueError) as e:
                 _say(f"saving failed: {e}")
                 text = f"**Saving failed:** {e}"  # the name e is gone by the time the loop runs the command
@@ -440,18 +448,17 @@ class RunPanel:
 
     def _download(self, client: viser.ClientHandle) -> None:
         """The recording Save would write, sent to the browser that asked: nothing stays on the server's disk."""
-        history, trace, context, focus = self._history, self._trace, self._context, self._focus
-        if history is None or len(history) == 0:
-            self._message("Nothing to download yet: press **Run** first.")
+        write_to = self._kept_run_writer("download")
+        if write_to is None:
             return
+        history = self._history
         label = f"{self._prepared.scene.name}_{history.planner}_seed{history.seed}"
 
         def send() -> None:
             try:
                 with tempfile.TemporaryDirectory(prefix="gpd-download-") as folder:
                     path = recording_path(Path(folder), label)
-                    written = write_recording(path, context, history.guides, history.frames, trace, focus)
-                    content = written.read_bytes()
+                    content = write_to(path).read_bytes()
                 client.send_file_download(path.name, content, save_immediately=True)
             except (OSError, ValueError) as e:
                 text = f"**Download failed:** {e}"
