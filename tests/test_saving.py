@@ -87,6 +87,11 @@ def test_a_browser_saves_only_inside_the_folder_and_downloads(served, browser, t
     page = open_page(browser, url)
     page.get_by_role("button", name="Run").click()
     page.get_by_text("done in").wait_for(timeout=RUN_TIMEOUT * 1000)
+    # the name the app proposes for the scene is saved as it is, inside the folder
+    assert panel.controls.record_path.value == "dresser.rrd"
+    page.get_by_role("button", name="Save recording").click()
+    page.get_by_text(re.compile("Saved .*dresser.rrd")).wait_for()
+    assert [p.name for p in folder.iterdir()] == ["dresser.rrd"]
     outside = tmp_path / "outside.rrd"
     before = set(os.listdir(folder.parent))
     for name, words in [
@@ -99,13 +104,17 @@ def test_a_browser_saves_only_inside_the_folder_and_downloads(served, browser, t
         page.get_by_role("button", name="Save recording").click()
         page.get_by_text(re.compile(f"Saving refused:.*{words}")).wait_for()
         panel.loop.call(lambda: setattr(panel.controls.message, "content", ""))
-    assert not outside.exists() and set(os.listdir(folder.parent)) == before and not list(folder.iterdir())
+    assert not outside.exists() and set(os.listdir(folder.parent)) == before
+    assert [p.name for p in folder.iterdir()] == ["dresser.rrd"]
     # a plain name is saved there; pressing Save again keeps the file until Overwrite is ticked
     panel.loop.call(lambda: setattr(panel.controls.record_path, "value", "first try"))
     page.get_by_role("button", name="Save recording").click()
     page.get_by_text(re.compile("Saved .*first_try.rrd")).wait_for()
     saved = folder / "first_try.rrd"
-    assert list(RrdReader(saved).stream()) and [p.name for p in folder.iterdir()] == ["first_try.rrd"]
+    assert list(RrdReader(saved).stream()) and sorted(p.name for p in folder.iterdir()) == [
+        "dresser.rrd",
+        "first_try.rrd",
+    ]
     size = saved.stat().st_size
     page.get_by_role("button", name="Save recording").click()
     page.get_by_text(re.compile("Saving refused:.*exists")).wait_for()
@@ -117,7 +126,7 @@ def test_a_browser_saves_only_inside_the_folder_and_downloads(served, browser, t
     got = tmp_path / download.suggested_filename
     download.save_as(got)
     assert download.suggested_filename == "dresser_gpd_seed0.rrd" and list(RrdReader(got).stream())
-    assert [p.name for p in folder.iterdir()] == ["first_try.rrd"]
+    assert sorted(p.name for p in folder.iterdir()) == ["dresser.rrd", "first_try.rrd"]
     page.close()
 
 

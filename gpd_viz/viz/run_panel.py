@@ -192,7 +192,8 @@ class RunPanel:
         self.controls.readout.content = "No run yet: press **Run** or **Step**."
         self.controls.focus_text.content = ""
         self.controls.plot_focus(None)
-        self.controls.record_path.value = f"recordings/{entity_name(Path(prepared.scene.source or 'scene').stem)}.rrd"
+        # a plain file name: Save writes it inside the recordings folder
+        self.controls.record_path.value = f"{entity_name(Path(prepared.scene.source or 'scene').stem)}.rrd"
 
     def _stop_worker(self) -> None:
         if self._worker is not None:
