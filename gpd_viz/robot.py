@@ -271,7 +271,8 @@ class Robot:
 
     def link_pose(self, q: torch.Tensor, link: str = "panda_hand") -> torch.Tensor:
         """(..., 7) -> (..., 4, 4) world transform of one link."""
-        return self.link_transforms(q)[..., self.link_index(link), :, :]
+        # A copy, not a view: a view would keep every link's transforms alive as long as this one link's.
+        return self.link_transforms(q)[..., self.link_index(link), :, :].clone()
 
     def held_poses(self, q: torch.Tensor) -> torch.Tensor:
         """World poses of the held boxes: (..., 7) -> (..., A, 4, 4), in ``attached`` order.

@@ -56,7 +56,8 @@ def hand_positions(context: Context, q: torch.Tensor) -> np.ndarray:
     """(..., 7) joint batches -> (..., 3) hand positions, in one FK call."""
     with torch.no_grad():
         pose = context.robot.link_pose(q.to(context.robot.dtype), HAND)
-    return pose[..., :3, 3].cpu().numpy()
+    # A copy: a frame keeps its arrays for the whole run, and a view would keep the 4 x 4 poses with them.
+    return pose[..., :3, 3].cpu().numpy().copy()
 
 
 def frame_from_step(context: Context, step: Step) -> StepFrame:

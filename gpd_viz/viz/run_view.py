@@ -147,7 +147,9 @@ class RunView:
         self.clear()
         self._runs += 1
         scene = self._server.scene
-        self._root = scene.add_frame(f"/run_{self._runs}", show_axes=False)
+        # A name other than the last run's, so that nothing of the old run is updated under the new one's
+        # name; but only two names, so that viser's buffer for new clients keeps two runs' removals, not all.
+        self._root = scene.add_frame(f"/run_{self._runs % 2}", show_axes=False)
         root = self._root.name
         self._control = scene.add_line_segments(
             f"{root}/control_polygons", EMPTY, EMPTY_COLORS, thickness=1.5, thickness_units="screen"

@@ -84,3 +84,7 @@ class Worker:
         except Exception as e:  # noqa: BLE001 - whatever the planner raises is shown, and the server lives on
             traceback.print_exc()
             self._on_error(f"{type(e).__name__}: {e}")
+        finally:
+            # The callbacks close over this worker (a run's on_record calls run_free) and over the run's
+            # records: kept, that cycle would hold a whole run until the cyclic collector's rare full pass.
+            self._records = self._on_record = self._on_done = self._on_error = None
