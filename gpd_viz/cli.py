@@ -87,6 +87,38 @@ def _datagen(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _pack(args: argparse.Namespace) -> int:
+    from .data.packing import pack, read_part
+
+    try:
+        parts = pack(args.folder)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    for path in parts:
+        part = read_part(path)
+        print(
+            f"{path}: {len(part['scene_id'])} trajectories of {len(part['shards'])} shards, "
+            f"{path.stat().st_size / 2**20:.1f} MB"
+        )
+    if not parts:
+        print(f"{args.folder}: no finished shards to pack")
+    return EXIT_OK
+
+
+def _add_pack(commands) -> None:
+    pack = commands.add_parser(
+        "pack",
+        help="move a data set's finished shards into compact part files (about 120 bytes a trajectory)",
+        description="Packs every finished shard_*.npz of a datagen folder into part_NNN.npz files that hold the "
+        "control points (quantised to 16 bits per joint), scene ids and outcome counts, and deletes the shards. "
+        "datagen counts packed shards as finished and train reads parts, so a data set can grow over several "
+        "sittings and be kept in git.",
+    )
+    pack.add_argument("folder", help="a datagen --out folder")
+    pack.set_defaults(run=_pack)
+
+
 def _testset(args: argparse.Namespace) -> int:
     from .data.scenegen import ALL_FAMILIES
     from .data.testset import TEST_SEED_BASE, VALIDATION_SEED_BASE, make_test_set
@@ -283,6 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     gen.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(run=_datagen)
+    _add_pack(commands)
 
     test = commands.add_parser(
         "testset",

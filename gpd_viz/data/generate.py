@@ -12,7 +12,8 @@ Shard ``shard_00012.npz``: ``alpha`` float32 (N, 7, 8) control points,
 ``waypoints`` float32 (N, 50, 7), ``scene_id`` int64 (N,), ``kind`` (N,)
 str (task_task / neutral_task / task_neutral), ``scenes`` (JSON: the shard's
 scenes, obstacles and robot set-up, by id), ``stats`` (JSON: counts of every
-outcome and the fit errors). ``dataset.json`` holds the job's config.
+outcome and the fit errors). ``dataset.json`` holds the job's config. Shards packed into part files
+(:mod:`.packing`) count as finished.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 
 from ..clock import Clock
 from ..ray_cluster import init_ray
+from .packing import packed_shards, part_paths, read_part, shard_files, shard_index
 
 FORMAT = "gpd_viz.dataset/1"
 
@@ -204,7 +206,8 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
     meta.write_text(json.dumps(wanted, indent=2) + "\n")
     for stale in out.glob("*.tmp.npz"):  # a shard that was being written when a job died
         stale.unlink()
-    return [k for k in range(config.shards) if not _readable(shard_path(out, k))]
+    packed = packed_shards(out)
+    return [k for k in range(config.shards) if k not in packed and not _readable(shard_path(out, k))]
 
 
 def _readable(path: Path) -> bool:
@@ -275,8 +278,16 @@ def summarise(out: str | Path) -> dict:
     """Totals over the finished shards of a data set folder."""
     total: Counter = Counter()
     fit_errors = []
-    for path in sorted(Path(out).glob("shard_*.npz")):
-        if path.name.endswith(".tmp.npz"):
+    packed: set[int] = set()
+    for path in part_paths(Path(out)):
+        part = read_part(path)
+        for stats in json.loads(str(part["stats"])).values():
+            total.update(stats)
+            total["shards"] += 1
+        fit_errors.append(part["fit_errors"])
+        packed.update(int(k) for k in part["shards"])
+    for path in shard_files(Path(out)):
+        if shard_index(path) in packed:
             continue
         with np.load(path) as shard:
             total.update(json.loads(str(shard["stats"])))

@@ -7,7 +7,8 @@ A data set folder holds ``dataset.json`` (the generator's config, free-form) and
     waypoints  float32 (N, 50, 7)  the decoded trajectories
     scene_id   int64   (N,)
 
-(other keys are ignored). The model card's families come from ``dataset.json``
+(other keys are ignored), or ``part_*.npz`` files that hold packed shards (:mod:`gpd_viz.data.packing`).
+The model card's families come from ``dataset.json``
 (``config.families`` as the generator writes it, or a top-level ``families``).
 
 Normalisation follows Diffuser / MPD's LimitsNormalizer: per joint j, the min and
@@ -90,6 +91,7 @@ class TrainingData:
 
 def load_dataset(directory: str | Path, space: str) -> TrainingData:
     """All shards of a data set folder as one tensor for ``space`` plus what the model card needs."""
+    from ..data.packing import part_paths, read_part, shard_files, shard_index
     from .denoiser import Space
 
     space = Space.parse(space, "space")
@@ -105,14 +107,16 @@ def load_dataset(directory: str | Path, space: str) -> TrainingData:
         raise ValueError(f"{meta_path}: not valid JSON ({e})") from None
     if not isinstance(config, dict):
         raise ValueError(f"{meta_path}: expected a JSON object, got {type(config).__name__}")
-    # shard_K.tmp.npz is a shard the generator is still writing (it renames it when done).
-    shards = sorted(p for p in directory.glob("shard_*.npz") if not p.name.endswith(".tmp.npz"))
-    if not shards:
-        raise FileNotFoundError(f"no shard_*.npz files in {directory}")
+    parts = part_paths(directory)
+    found = [read_part(path) for path in parts]
+    packed = {int(k) for part in found for k in part["shards"]}
+    # A shard both in a part and as a file was being packed when a pack stopped: the part holds it.
+    found += [_read_shard(path) for path in shard_files(directory) if shard_index(path) not in packed]
+    if not found:
+        raise FileNotFoundError(f"no shard_*.npz or part_*.npz files in {directory}")
 
     xs, scene_ids = [], []
-    for shard in shards:
-        arrays = _read_shard(shard)
+    for arrays in found:
         # The model wants joints along channels: (N, 7, L).
         xs.append(arrays["alpha"] if space == Space.POLYNOMIAL else arrays["waypoints"].transpose(0, 2, 1))
         scene_ids.append(arrays["scene_id"])

@@ -1,0 +1,172 @@
+"""A data set's finished shards packed into compact part files, small enough to keep in git.
+
+A shard carries everything a generator run knows (waypoints, the scenes as JSON, per-problem kinds);
+training reads only the control points. ``pack(folder)`` moves every finished ``shard_*.npz`` of a data
+set folder into ``part_NNN.npz`` files of at most ``PART_TRAJECTORIES`` trajectories, each with
+
+    alpha_q              uint16 (N, 7, 8)  control points, quantised per joint over [alpha_low, alpha_high]
+    alpha_low, alpha_high float64 (7,)
+    scene_id             int64 (N,)
+    kind                 uint8 (N,)        index into ``kinds``
+    kinds                str (K,)
+    shards               int64 (S,)        the shard indices the part holds (shards without data too)
+    stats                JSON: each of those shards' outcome counts, by index
+    fit_errors           float32 (P,)
+
+about 120 bytes per trajectory, a tenth of a shard's. A control point comes back within
+``(alpha_high - alpha_low) / 65535 / 2`` of its value (under 5e-5 rad for the Panda's ranges);
+the waypoints are its Bernstein decode, as the generator made them, and the scenes are remade
+from the data set's seed (scene ``i`` from ``(seed, i)``). The generator counts the parts' shards
+as finished, so a data set grows over several sittings: generate, pack, commit, and resume.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .. import bernstein
+
+PART_TRAJECTORIES = 100_000  # about 12 MB a part: under the repository's file limit
+LEVELS = 65535
+
+
+def part_paths(folder: Path) -> list[Path]:
+    return sorted(p for p in Path(folder).glob("part_*.npz") if not p.name.endswith(".tmp.npz"))
+
+
+def shard_files(folder: Path) -> list[Path]:
+    # shard_K.tmp.npz is a shard the generator is still writing (it renames it when done).
+    return sorted(p for p in Path(folder).glob("shard_*.npz") if not p.name.endswith(".tmp.npz"))
+
+
+def shard_index(path: Path) -> int:
+    """``shard_00012.npz`` -> 12."""
+    return int(path.name.split("_")[1].split(".")[0])
+
+
+def packed_shards(folder: Path) -> set[int]:
+    """The shard indices that the folder's parts hold."""
+    done: set[int] = set()
+    for path in part_paths(folder):
+        done.update(int(k) for k in read_part(path)["shards"])
+    return done
+
+
+def quantise(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N, 7, L) radians -> uint16 codes and the per-joint low, high they span."""
+    low, high = alpha.min(axis=(0, 2)).astype(np.float64), alpha.max(axis=(0, 2)).astype(np.float64)
+    span = np.where(high > low, high - low, 1.0)[:, None]
+    codes = np.rint((alpha - low[:, None]) / span * LEVELS)
+    return codes.astype(np.uint16), low, high
+
+
+def dequantise(codes: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    span = np.where(high > low, high - low, 1.0)[:, None]
+    return codes.astype(np.float64) / LEVELS * span + low[:, None]
+
+
+def read_part(path: Path) -> dict[str, np.ndarray]:
+    """A part's arrays, checked, with ``alpha`` (N, 7, 8) and ``waypoints`` (N, 50, 7) float32 restored."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}  # reading each member is what detects a truncated file
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as e:
+        raise ValueError(f"{path}: not a readable part file, truncated or corrupt ({e})") from None
+    wanted = ("alpha_q", "alpha_low", "alpha_high", "scene_id", "kind", "kinds", "shards", "stats", "fit_errors")
+    missing = [k for k in wanted if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: missing arrays {missing}")
+    codes, low, high = arrays["alpha_q"], arrays["alpha_low"], arrays["alpha_high"]
+    n = len(arrays["scene_id"])
+    if codes.dtype != np.uint16 or codes.ndim != 3 or codes.shape[0] != n or low.shape != (codes.shape[1],):
+        raise ValueError(
+            f"{path}: expected alpha_q uint16 (N, 7, L) and alpha_low (7,); got {codes.shape}, {low.shape}"
+        )
+    alpha = dequantise(codes, low, high)
+    arrays["alpha"] = alpha.astype(np.float32)
+    waypoints = bernstein.decode(torch.from_numpy(alpha)).transpose(-1, -2) if n else torch.zeros(0, 50, 7)
+    arrays["waypoints"] = waypoints.numpy().astype(np.float32)
+    return arrays
+
+
+def _shard_arrays(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {
+            "alpha": z["alpha"],
+            "scene_id": z["scene_id"],
+            "kind": z["kind"],
+            "stats": json.loads(str(z["stats"])),
+            "fit_errors": z["fit_errors"],
+        }
+
+
+def _write_part(path: Path, shards: list[tuple[int, dict]]) -> None:
+    alpha = np.concatenate([s["alpha"] for _, s in shards]).reshape(-1, 7, 8)
+    kind = np.concatenate([s["kind"] for _, s in shards]).astype(str)
+    kinds, codes = np.unique(kind, return_inverse=True)
+    alpha_q, low, high = quantise(alpha) if len(alpha) else (np.zeros((0, 7, 8), np.uint16), np.zeros(7), np.ones(7))
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(
+        tmp,
+        alpha_q=alpha_q,
+        alpha_low=low,
+        alpha_high=high,
+        scene_id=np.concatenate([s["scene_id"] for _, s in shards]).astype(np.int64),
+        kind=codes.astype(np.uint8),
+        kinds=kinds,
+        shards=np.array([k for k, _ in shards], dtype=np.int64),
+        stats=np.array(json.dumps({str(k): s["stats"] for k, s in shards})),
+        fit_errors=np.concatenate([s["fit_errors"] for _, s in shards]).astype(np.float32),
+    )
+    os.replace(tmp, path)
+
+
+def pack(folder: str | Path) -> list[Path]:
+    """Move the folder's finished shards into new part files; returns the parts written.
+
+    A shard is deleted only once the part that holds it is written, so an interrupted pack loses nothing
+    (a shard found in a part and as a file is left for the next pack, which deletes it).
+    """
+    folder = Path(folder)
+    if not (folder / "dataset.json").is_file():
+        raise FileNotFoundError(f"{folder}/dataset.json not found: not a data set folder")
+    done = packed_shards(folder)
+    files = shard_files(folder)
+    for path in files:
+        if shard_index(path) in done:
+            path.unlink()
+    files = [p for p in files if shard_index(p) not in done]
+    written: list[Path] = []
+    batch: list[tuple[int, dict]] = []
+    size = 0
+    number = max((int(p.stem.split("_")[1]) for p in part_paths(folder)), default=-1) + 1
+
+    def flush() -> None:
+        nonlocal batch, size, number
+        path = folder / f"part_{number:03d}.npz"
+        _write_part(path, batch)
+        for k, _ in batch:
+            (folder / f"shard_{k:05d}.npz").unlink()
+        written.append(path)
+        batch, size, number = [], 0, number + 1
+
+    for path in files:
+        try:
+            arrays = _shard_arrays(path)
+        except Exception as e:  # any damage (np.load raises several kinds): the generator makes it again
+            print(f"warning: {path} is damaged ({e}); left for the generator to make again")
+            continue
+        if batch and size + len(arrays["alpha"]) > PART_TRAJECTORIES:
+            flush()
+        batch.append((shard_index(path), arrays))
+        size += len(arrays["alpha"])
+    if batch:
+        flush()
+    return written

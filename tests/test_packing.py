@@ -1,0 +1,96 @@
+"""Packed data sets: what training reads is what the shards held, and generation resumes around the parts."""
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import ROOT
+from gpd_viz.data.generate import GenConfig, prepare, run, shard_path, summarise
+from gpd_viz.data.packing import LEVELS, pack, part_paths, read_part
+from gpd_viz.diffusion.dataset import load_dataset
+
+SMALL = GenConfig(
+    families=("tabletop", "dresser"), scenes=3, problems_per_scene=3, shard_size=1, seed=5, time_limit=0.5
+)
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("packing") / "data"
+    run(SMALL, out, workers=2, progress=False)
+    return out
+
+
+def _copy(src, dst):
+    dst.mkdir()
+    for path in src.iterdir():
+        (dst / path.name).write_bytes(path.read_bytes())
+    return dst
+
+
+def test_a_packed_set_trains_on_what_its_shards_held(generated, tmp_path):
+    out = _copy(generated, tmp_path / "data")
+    before = {space: load_dataset(out, space) for space in ("polynomial", "waypoint")}
+    summary = summarise(out)
+    bytes_before = sum(p.stat().st_size for p in out.glob("shard_*.npz"))
+    parts = pack(out)
+    assert [p.name for p in parts] == ["part_000.npz"] and not list(out.glob("shard_*.npz"))
+    assert parts[0].stat().st_size < bytes_before / 5
+    assert summarise(out) == summary
+    part = read_part(parts[0])
+    bound = (part["alpha_high"] - part["alpha_low"]).max() / LEVELS / 2 + 1e-6  # the quantum, and float32
+    for space, old in before.items():
+        new = load_dataset(out, space)
+        assert new.x.shape == old.x.shape and new.scenes == old.scenes and new.families == old.families
+        assert torch.allclose(new.x, old.x, atol=bound, rtol=0)
+        assert not torch.equal(new.x, old.x)  # the check can fail: the codes are not the floats
+    assert prepare(SMALL, out) == []  # the parts' shards count as finished
+
+
+def test_a_set_grows_after_packing(generated, tmp_path):
+    out = _copy(generated, tmp_path / "data")
+    pack(out)
+    more = dataclasses.replace(SMALL, scenes=4)
+    assert prepare(more, out) == [3]
+    run(more, out, workers=1, progress=False)
+    assert [p.name for p in pack(out)] == ["part_001.npz"]
+    assert summarise(out)["shards"] == 4 and summarise(out)["scenes"] == 4
+    ids = np.concatenate([read_part(p)["scene_id"] for p in part_paths(out)])
+    assert set(ids.tolist()) <= {0, 1, 2, 3} and 3 in ids
+    assert pack(out) == []  # nothing left to pack
+
+
+def test_a_pack_that_stopped_loses_and_doubles_nothing(generated, tmp_path):
+    """A shard still on disk beside the part that holds it is read once, and the next pack removes it."""
+    out = _copy(generated, tmp_path / "data")
+    kept = shard_path(out, 1).read_bytes()
+    n = len(load_dataset(out, "polynomial").x)
+    pack(out)
+    shard_path(out, 1).write_bytes(kept)
+    assert len(load_dataset(out, "polynomial").x) == n
+    assert pack(out) == [] and not shard_path(out, 1).exists()
+
+
+def test_a_corrupt_part_is_named(generated, tmp_path):
+    out = _copy(generated, tmp_path / "data")
+    (part,) = pack(out)
+    part.write_bytes(part.read_bytes()[: part.stat().st_size // 2])
+    with pytest.raises(ValueError, match="part_000.npz: not a readable part file"):
+        load_dataset(out, "polynomial")
+
+
+def test_pack_command(generated, tmp_path):
+    out = _copy(generated, tmp_path / "data")
+    done = subprocess.run(
+        [sys.executable, "-m", "gpd_viz", "pack", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "part_000.npz:" in done.stdout and "of 3 shards" in done.stdout
+    missing = subprocess.run(
+        [sys.executable, "-m", "gpd_viz", "pack", str(tmp_path / "nothing")], cwd=ROOT, capture_output=True, text=True
+    )
+    assert missing.returncode != 0 and "dataset.json not found" in missing.stderr
