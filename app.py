@@ -38,6 +38,14 @@ def parse_args(argv=None) -> argparse.Namespace:
         "(default: %(default)s)",
     )
     parser.add_argument(
+        "--records",
+        type=Path,
+        default=None,
+        metavar="RECORDS.json",
+        help="browse a benchmark's failures (bench --json output): filter them, open one ready to Run, step "
+        "with Next and Previous; the app starts on the first",
+    )
+    parser.add_argument(
         "--problem", default=None, help="which problem of a set: its name (0007, box_panda/0007) or 0-based index"
     )
     parser.add_argument(
@@ -111,6 +119,8 @@ def parse_args(argv=None) -> argparse.Namespace:
             args.rerun_connect = grpc_url(args.rerun_connect)
         except ValueError as e:
             parser.error(f"--rerun-connect: {e}")
+    if args.records is not None and args.headless:
+        parser.error("--records is for the app in a browser: leave out --headless")
     if args.samples < 1:
         parser.error("--samples must be at least 1")
     if args.steps is not None and args.steps < 1:
@@ -155,5 +165,6 @@ if __name__ == "__main__":
             problem=args.problem,
             live=live,
             recordings_dir=args.recordings_dir,
+            records=args.records,
         )
     )

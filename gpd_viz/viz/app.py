@@ -12,12 +12,14 @@ loop's other work, never in the middle of a redraw or of **Play**'s animation.
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import os
 import sys
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +31,16 @@ from ..exit_codes import EXIT_USAGE
 from ..importers import Selection, open_problem, problem_labels
 from ..planners import Options, load_model
 from ..scene import JointGoal, Scene, SceneError, load_scene
+from . import APP_PLANNERS
+from .failures import read_failures
+from .failures_panel import FailuresPanel
 from .live import Live
 from .ports import listen_error
 from .run_panel import RunPanel
 from .saving import is_loopback
 from .scene_view import PreparedScene, SceneView, frame_camera, prepare
+
+CHECKOUT = Path(__file__).resolve().parents[2]  # where a benchmark's relative problem paths also resolve
 
 
 class StartupError(Exception):
@@ -147,23 +154,32 @@ class App:
         return self._prepared
 
     @property
+    def scene_dropdown(self) -> viser.GuiDropdownHandle:
+        return self._dropdown
+
+    @property
     def scene_view(self) -> SceneView:
         return self._view
 
     def select(self, label: str) -> None:
         """Show the scene behind a dropdown label, or the reason it cannot be shown; returns once shown."""
+        choice = self._choices[label]
+        self.open(lambda: choice if isinstance(choice, Scene) else load_scene(choice), label)
+
+    def open(self, read: Callable[[], Scene], label: str) -> bool:
+        """Show the scene ``read`` gives (it may raise SceneError), or the reason it cannot be shown; returns
+        once shown, whether it was."""
         with self._lock:
             # The problem's context (pybullet, IK for a pose goal) takes a moment: built here, off the loop.
             self._loop.post(lambda: setattr(self._status, "content", f"Loading `{label}`..."))
             try:
-                choice = self._choices[label]
-                scene = choice if isinstance(choice, Scene) else load_scene(choice)
-                prepared = prepare(scene, self._device, self._seed)
+                prepared = prepare(read(), self._device, self._seed)
             except SceneError as e:
                 text = error_markdown(e, label, self._prepared.scene)
                 self._loop.call(lambda: setattr(self._status, "content", text))
-                return
+                return False
             self._loop.call(lambda: self._switch(prepared, label))
+            return True
 
     def _switch(self, prepared: PreparedScene, label: str) -> None:
         self.run_panel.set_scene(prepared)  # first: stops Play and the run, which hold the old scene's nodes
@@ -228,15 +244,27 @@ def main(
     problem: str | None = None,
     live: Live | None = None,
     recordings_dir: Path = Path("recordings"),
+    records: Path | None = None,
 ) -> int:
     """Serve the problem (``problem`` of a set: :func:`~gpd_viz.importers.open_problem`) until interrupted,
-    streaming every run to ``live`` if given; returns the exit status."""
+    streaming every run to ``live`` if given; returns the exit status. With ``records`` (``bench --json``
+    output) the *Failures* folder lists its failures, and the app starts on the first one."""
     try:
+        failures = None
+        if records is not None:
+            failures = read_failures(records, CHECKOUT)
+            for note in failures.notes:
+                print(f"gpd_viz: {records}: {note}", file=sys.stderr)
+            if failures.entries:
+                first = failures.entries[0]
+                scene_path, problem = first.scene, first.key
+                planner = first.app_planner if first.app_planner in APP_PLANNERS else planner
+                options = dataclasses.replace(options, seed=first.seed, samples=first.samples, steps=first.steps)
         selection = open_problem(scene_path, problem)
         prepared = prepare(selection.problem.scene, options.device, options.seed)
         check_port_free(host, port)
         steps = model_steps(options)
-    except (SceneError, StartupError) as e:
+    except (SceneError, StartupError, ValueError) as e:
         return _fail(e)
     if "OMP_NUM_THREADS" not in os.environ:
         # The browser showing the run mostly renders on the same cores: torch's threads then
@@ -253,7 +281,11 @@ def main(
         choices, label = set_choices(selection)
         for error in selection.skipped:
             print(f"gpd_viz: left out of the dropdown: {error}", file=sys.stderr)
-    App(server, choices, label, prepared, options, steps, planner, live, recordings_dir)
+    app = App(server, choices, label, prepared, options, steps, planner, live, recordings_dir)
+    if failures is not None:
+        panel = app.run_panel
+        order = app.scene_dropdown.order + 0.5  # below the scene's dropdown, above the run
+        FailuresPanel(server, failures, str(records), app.open, panel.controls, panel.loop, order)
     if not is_loopback(host):
         print(
             f"gpd_viz: warning: listening on {host}: anyone who can reach port {port} can run plans and save "
