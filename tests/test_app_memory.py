@@ -13,6 +13,8 @@ import time
 import weakref
 
 import numpy as np
+import psutil
+import pytest
 import torch
 import viser
 
@@ -22,6 +24,7 @@ from gpd_viz.planners import PLANNERS, Context, Options, diffusion_steps
 from gpd_viz.scene import load_scene
 from gpd_viz.viz.app import App
 from gpd_viz.viz.history import frame_from_step
+from gpd_viz.viz.memory import _malloc_trim, give_back_freed_memory
 from gpd_viz.viz.runner import Worker
 from gpd_viz.viz.scene_view import prepare
 from utils import free_port, wait_until
@@ -99,3 +102,16 @@ def test_a_replaced_run_is_freed_at_once():
     finally:
         server.stop()
     assert torch.is_tensor(panel.history.steps[-1].q)
+
+
+@pytest.mark.skipif(_malloc_trim() is None, reason="the C library is not glibc")
+def test_freed_memory_goes_back_to_the_system():
+    """Memory freed in the middle of the C heap stays resident until it is handed back."""
+    rss = lambda: psutil.Process().memory_info().rss  # noqa: E731
+    blocks = [np.ones(512) for _ in range(60_000)]  # 4 kB each, from the heap: about 240 MB
+    above = np.ones(512)  # allocated after them, so the heap cannot shrink from its top
+    del blocks
+    before = rss()
+    give_back_freed_memory()
+    assert before - rss() > 100 * 2**20
+    assert above.sum() == 512

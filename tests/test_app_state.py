@@ -56,7 +56,7 @@ def test_the_goal_ghost_stands_at_the_planners_goal():
 
 
 def test_stitch_verdict_says_what_was_stitched():
-    run = RunHistory("gpd", (), samples=4, seed=0)
+    run = RunHistory("gpd", (), samples=4, seed=0, context=None)
     path = np.zeros((50, 7))
     kept = StitchResult(True, [Segment("candidate", path, candidate=13, first=0, last=49)], time_s=0.01)
     assert run_panel.stitch_verdict(kept, run, first_final=12) == (

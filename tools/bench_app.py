@@ -3,6 +3,7 @@
     python tools/bench_app.py --stream --runs 3                           # Run -> steps on the page
     python tools/bench_app.py --planner gpd-7g --samples 32 --repeats 1   # scrub latency for 7 x 32
     python tools/bench_app.py --planner gpd --samples 32 --repeats 3      # app run vs bare planner
+    python tools/bench_app.py --page --planner gpd-7g --runs 5            # Run to "done" in the page vs bare
 
 ``--stream`` starts ``python app.py`` as a user does, opens it in headless Chromium, presses
 Run and times, in the page, when each step's readout shows and when the websocket frames
@@ -264,6 +265,47 @@ def stream(args) -> None:
         )
 
 
+def page_runs(args) -> None:
+    """``python app.py --planner P`` as a user starts it, Run pressed in Chromium until the page shows "done in",
+    against the warm bare planner on one thread in this process; the two alternate, the first pair not counted."""
+    import tempfile
+
+    import torch
+    from bench_app_memory import run_once, start
+
+    torch.set_num_threads(1)
+    planner = PLANNERS[args.planner]
+    options = Options(samples=args.samples)
+    context = Context.build(load_scene(args.scene))
+    bare_s, page_s = [], []
+    with tempfile.TemporaryDirectory() as logs, sync_playwright() as p:
+        process, url = start(Path(logs), args.samples, args.scene, args.planner)
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            page = open_page(browser, url, SCREENSHOT_VIEWPORT)
+            for repeat in range(args.runs + 1):
+                t0 = time.perf_counter()
+                for _step in diffusion_steps(planner, context, options, PRESETS[planner.preset]):
+                    pass
+                bare_s.append(time.perf_counter() - t0)
+                page_s.append(run_once(page))
+                said = page.get_by_text("done in").first.inner_text().split("done in")[1].split()[0]
+                print(
+                    f"{'warm-up: ' if repeat == 0 else ''}bare {bare_s[-1]:.2f} s, page {page_s[-1]:.2f} s "
+                    f"(the server says done in {said} s)",
+                    flush=True,
+                )
+        finally:
+            browser.close()
+            process.terminate()
+            process.wait(timeout=10)
+    bare, shown = statistics.median(bare_s[1:]), statistics.median(page_s[1:])
+    print(
+        f"{args.planner} x {args.samples} on {args.scene.name}: Run pressed to 'done in' shown, median {shown:.2f} s; "
+        f"bare planner (one thread) median {bare:.2f} s; ratio {shown / bare:.2f} ({args.runs} runs each)"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", type=Path, default=ROOT / "scenes" / "dresser.json")
@@ -271,6 +313,9 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--stream", action="store_true", help="time a run as the browser sees it")
+    parser.add_argument(
+        "--page", action="store_true", help="Run pressed to 'done in' shown, against the bare planner (--runs each)"
+    )
     parser.add_argument("--runs", type=int, default=3, help="--stream: runs per variant")
     parser.add_argument(
         "--variant",
@@ -287,6 +332,9 @@ def main() -> None:
     )
     parser.add_argument("--trace", action="store_true", help="--stream: print when each step showed")
     args = parser.parse_args()
+    if args.page:
+        page_runs(args)
+        return
     if args.stream:
         stream(args)
         return

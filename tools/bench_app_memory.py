@@ -32,7 +32,8 @@ SCENES = ("dresser.json", "cubby.json", "tabletop.json")
 RUN_TIMEOUT_MS = 300_000
 
 
-def start(logs: Path, samples: int) -> tuple[subprocess.Popen, str]:
+def start(logs: Path, samples: int, scene: Path = ROOT / "scenes" / SCENES[0], planner: str = "gpd"):
+    """``python app.py`` on a free port, as a user starts it; (process, URL) once it serves."""
     port = free_port()
     out = (logs / "stdout.txt").open("w")
     process = subprocess.Popen(
@@ -40,7 +41,9 @@ def start(logs: Path, samples: int) -> tuple[subprocess.Popen, str]:
             sys.executable,
             str(ROOT / "app.py"),
             "--scene",
-            str(ROOT / "scenes" / SCENES[0]),
+            str(scene),
+            "--planner",
+            planner,
             "--port",
             str(port),
             "--samples",

@@ -2,8 +2,8 @@
 
 The planner's :class:`~gpd_viz.diffusion.sampler.Step` holds joint-space tensors; the
 views need workspace points. :func:`frame_from_step` turns one into the other with one
-batched forward-kinematics call, once, when the step arrives. Scrubbing then only
-sends arrays that already exist, and the Rerun recorder logs the same frames.
+batched forward-kinematics call, once per step, when the step is first drawn. Scrubbing back
+to it then only sends arrays that already exist, and the Rerun recorder logs the same frames.
 """
 
 from __future__ import annotations
@@ -95,30 +95,33 @@ def ranking(cost: np.ndarray, colliding: np.ndarray) -> np.ndarray:
 
 
 class RunHistory:
-    """The steps of one run as they arrive: raw steps (for stitching) and frames (for drawing).
+    """The steps of one run as they arrive, and their drawing frames, each made when first asked for.
 
+    A frame costs a forward-kinematics pass over every sample's control points and waypoints, about as
+    much as the step itself: made per step, it doubled a run. Most steps are never drawn (a live run draws
+    the newest step a few times a second); scrubbing and saving make the others, once each.
     The planner thread appends while GUI callbacks read, so access goes through a lock.
     """
 
-    def __init__(self, planner: str, guides: tuple[Guide, ...], samples: int, seed: int):
+    def __init__(self, planner: str, guides: tuple[Guide, ...], samples: int, seed: int, context: Context | None):
         self.planner, self.guides, self.samples, self.seed = planner, guides, samples, seed
+        self._context = context  # its robot makes the frames
         self._lock = threading.Lock()
         self._steps: list[Step] = []
-        self._frames: list[StepFrame] = []
+        self._frames: dict[int, StepFrame] = {}  # by index into the steps
 
-    def append(self, step: Step, frame: StepFrame) -> None:
+    def append(self, step: Step) -> None:
         with self._lock:
             self._steps.append(step)
-            self._frames.append(frame)
 
     def __len__(self) -> int:
         with self._lock:
-            return len(self._frames)
+            return len(self._steps)
 
     @property
     def frames(self) -> list[StepFrame]:
-        with self._lock:
-            return list(self._frames)
+        """Every step's frame (those not made yet are made now)."""
+        return [self._frame(i) for i in range(len(self))]
 
     @property
     def steps(self) -> list[Step]:
@@ -126,35 +129,46 @@ class RunHistory:
             return list(self._steps)
 
     def frame_at(self, t: int) -> StepFrame | None:
-        """The frame of diffusion step t, or the newest one if t has not been computed yet."""
+        """The frame of diffusion step t, or of the newest step if t has not arrived yet."""
         with self._lock:
-            return self._frames[self._index(t)] if self._frames else None
+            index = self._index(t) if self._steps else None
+        return None if index is None else self._frame(index)
 
     def sample_path(self, t: int, guide: int, sample: int) -> np.ndarray | None:
         """(H, 7) joints of one sample at diffusion step t (or at the newest step, as :meth:`frame_at`)."""
         with self._lock:
             return self._steps[self._index(t)].q[guide, sample].double().cpu().numpy() if self._steps else None
 
+    def _frame(self, index: int) -> StepFrame:
+        with self._lock:
+            frame, step = self._frames.get(index), self._steps[index]
+        if frame is None:  # made outside the lock: the planner thread's append need not wait for it
+            frame = frame_from_step(self._context, step)
+            with self._lock:
+                frame = self._frames.setdefault(index, frame)
+        return frame
+
     def _index(self, t: int) -> int:
         # Steps arrive T, T-1, ..., 0: index by distance from the first.
-        index = self._frames[0].t - t
-        return index if 0 <= index < len(self._frames) else len(self._frames) - 1
+        index = self._steps[0].t - t
+        return index if 0 <= index < len(self._steps) else len(self._steps) - 1
 
     @property
     def finished(self) -> bool:
         with self._lock:
-            return bool(self._frames) and self._frames[-1].t == 0
+            return bool(self._steps) and self._steps[-1].t == 0
+
+    def _costs(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Steps (K,) and each step's (G, N) costs."""
+        steps = self.steps
+        return np.array([s.t for s in steps], dtype=float), [s.cost.cpu().numpy() for s in steps]
 
     def cost_series(self) -> tuple[np.ndarray, np.ndarray]:
         """Steps (K,) and each guide's minimum cost per step (G, K), for the live plot."""
-        with self._lock:
-            frames = list(self._frames)
-        steps = np.array([f.t for f in frames], dtype=float)
-        costs = np.stack([f.cost_min for f in frames], axis=1) if frames else np.zeros((len(self.guides), 0))
-        return steps, costs
+        t, costs = self._costs()
+        return t, np.stack([c.min(axis=1) for c in costs], axis=1) if costs else np.zeros((len(self.guides), 0))
 
     def sample_series(self, guide: int, sample: int) -> tuple[np.ndarray, np.ndarray]:
         """Steps (K,) and one sample's cost under its guide per step (K,), for the focus plot."""
-        with self._lock:
-            frames = list(self._frames)
-        return np.array([f.t for f in frames], dtype=float), np.array([f.cost[guide, sample] for f in frames])
+        t, costs = self._costs()
+        return t, np.array([c[guide, sample] for c in costs])

@@ -33,8 +33,9 @@ from ..validity import paths_pass
 from .controls import Controls
 from .draw_loop import DrawLoop
 from .focus import NUMBER, PathJudge, focus_readout, pick
-from .history import RunHistory, StepFrame, frame_from_step
+from .history import RunHistory, StepFrame
 from .live import Live
+from .memory import give_back_freed_memory
 from .recorder import Recorder, entity_name, run_name, write_recording
 from .run_view import RunView
 from .runner import Worker
@@ -243,7 +244,7 @@ class RunPanel:
             steps=int(c.steps.value),
         )
         c.step_slider.max = options.steps  # the slider scrubs this run's T + 1 records
-        history = RunHistory(name, guides, options.samples, options.seed)
+        history = RunHistory(name, guides, options.samples, options.seed, context)
         recorder = None
         if self._live is not None:
             recorder = Recorder(None, context, guides, self._live, run_name(context.scene, name, options.seed))
@@ -266,13 +267,12 @@ class RunPanel:
         worker: Worker
 
         def on_step(step) -> None:  # on the worker
-            frame = frame_from_step(context, step)
-            history.append(step, frame)
-            if recorder is not None:
-                recorder.log_step(frame)
+            history.append(step)
+            if recorder is not None:  # streaming to Rerun: every step's frame
+                recorder.log_step(history.frame_at(step.t))
             if step.t == 0:  # only the stream's return is left: no further Step needed for it
                 worker.run_free()
-            self.loop.post(lambda: self._follow(history, frame.t), key="follow")
+            self.loop.post(lambda: self._follow(history, step.t), key="follow")
 
         def on_done(_) -> None:  # on the worker: the exact verdict, once per run, off the loop
             run_s = time.perf_counter() - started
@@ -280,11 +280,12 @@ class RunPanel:
             passed = paths_pass(context.exact, final.flatten(0, 1).double().cpu().numpy()).reshape(final.shape[:2])
             check_s = time.perf_counter() - started - run_s
             if recorder is not None:  # the plan until Stitch: the best final sample, as Save writes it
-                recorder.log_outcome(history.frames[-1])
+                recorder.log_outcome(history.frame_at(0))
             self.loop.post(lambda: self._run_done(history, passed, run_s, check_s))
             if recorder is not None:
                 recorder.log_samples(history.frames)  # the per-sample entities, once per run, as Save writes them
                 recorder.flush()  # says now if the viewer went away during the run
+            give_back_freed_memory()  # the run's scratch, and the run before it, which this one replaced
 
         worker = Worker(
             lambda: diffusion_steps(PLANNERS[name], context, options, guides),
@@ -309,7 +310,7 @@ class RunPanel:
         with self._lock:
             self._exact = passed
         self._busy = None
-        colliding = history.frames[-1].colliding
+        colliding = history.steps[-1].colliding.cpu().numpy()
         self._message(
             f"**{history.planner}** done in {run_s:.1f} s: {int((~colliding).sum())} of {colliding.size} "
             f"samples collision-free (sphere model); **{int(passed.sum())} of {passed.size} pass "
@@ -380,7 +381,7 @@ class RunPanel:
         self._busy = None
         trace.finish(result)
         if self._recorder is not None:
-            self._recorder.log_outcome(history.frames[-1], trace)
+            self._recorder.log_outcome(history.frame_at(0), trace)
         self.controls.set_events(len(trace.events))
         self.controls.event.value = len(trace.events) - 1
         self._message(
@@ -508,7 +509,7 @@ class RunPanel:
         collision, the colliding configuration for the ghost (else None: the ghost rides the path)."""
         c = self.controls
         choice = c.focus.value
-        focus = pick(choice, int(c.focus_sample.value), history.frames[-1], self._exact)
+        focus = pick(choice, int(c.focus_sample.value), history.frame_at(0), self._exact)
         with self._lock:
             self._focus = focus
         if focus is None:
