@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import psutil
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from playwright.sync_api import sync_playwright
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,12 +69,26 @@ def rss_mb(process: subprocess.Popen) -> float:
     return psutil.Process(process.pid).memory_info().rss / 2**20
 
 
+LOST_CLICK_S = 30.0  # s after Run without the page's "done in" going: the press is taken as lost, and repeated
+lost_clicks = 0
+
+
 def run_once(page) -> float:
-    """Press Run and wait until the page says done; the seconds that took."""
-    t0 = time.perf_counter()
-    page.get_by_role("button", name="Run").click()
-    # "Running ..." replaces the last run's "done in" for the second or more that a run takes.
-    page.wait_for_function("() => !document.body.innerText.includes('done in')", timeout=RUN_TIMEOUT_MS)
+    """Press Run and wait until the page says done; the seconds that took (from the press that took)."""
+    global lost_clicks
+    # The new run's "Running ..." message, which replaces the last run's "done in" for a second or more.
+    started = (
+        "() => { const text = document.body.innerText; return text.includes('Running') || !text.includes('done in'); }"
+    )
+    while True:
+        t0 = time.perf_counter()
+        page.get_by_role("button", name="Run").click()
+        try:
+            page.wait_for_function(started, timeout=LOST_CLICK_S * 1000, polling=100)
+            break
+        except PlaywrightTimeout:
+            lost_clicks += 1
+            print(f"  Run pressed, but the page still says 'done in' after {LOST_CLICK_S:.0f} s: pressing again")
     page.get_by_text("done in").first.wait_for(timeout=RUN_TIMEOUT_MS)
     return time.perf_counter() - t0
 
@@ -113,7 +128,7 @@ def main() -> None:
             process.wait(timeout=10)
     print(
         f"rss after run 1: {figures[0]:.0f} MB, after run {len(figures)}: {figures[-1]:.0f} MB, "
-        f"growth {figures[-1] - figures[0]:+.0f} MB, peak {max(figures):.0f} MB"
+        f"growth {figures[-1] - figures[0]:+.0f} MB, peak {max(figures):.0f} MB; Run presses lost: {lost_clicks}"
     )
 
 

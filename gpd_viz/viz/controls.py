@@ -16,7 +16,7 @@ from ..costs import PRESETS, Guide
 from ..planners import PLANNERS
 from . import APP_PLANNERS
 from .focus import ALL, FOCUS_CHOICES
-from .run_view import FOCUS_COLOR, GUIDE_COLOR_NAMES, guide_color
+from .run_view import FOCUS_COLOR, GUIDE_COLOR_NAMES, LEGEND, guide_color
 
 
 def _hex(rgb: tuple[int, int, int]) -> str:
@@ -71,9 +71,13 @@ class Controls:
             self.arrow_scale = gui.add_slider(
                 "Arrow scale", 0.5, 20.0, 0.5, 5.0, hint="gradient arrows: the update's displacement times this"
             )
+            self.every_arrow = gui.add_checkbox(
+                "Every sample's arrows", False, hint="off: each guide's best and worst sample only"
+            )
             self._arrow_folder = gui.add_folder("Gradient arrows")
             self.arrow_boxes: list[viser.GuiCheckboxHandle] = []
             self.readout = gui.add_markdown("No run yet: press **Run** or **Step**.")
+            gui.add_markdown(LEGEND)
             self._plot: viser.GuiUplotHandle | None = None
             self._plot_order = self.readout.order + 1
         with gui.add_folder("Focus"):

@@ -101,7 +101,8 @@ class RunPanel:
         c.play.on_click(lambda _: post(self._play))
         c.save.on_click(lambda _: post(self._save))
         c.download.on_click(lambda event: post(lambda: self._download(event.client)))
-        for widget in (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.event, c.focus, c.focus_sample):
+        redrawn = (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.every_arrow, c.event, c.focus)
+        for widget in (*redrawn, c.focus_sample):
             widget.on_update(lambda _: self.loop.want())
         c.focus_sample.on_update(lambda _: post(lambda: setattr(c.focus, "value", NUMBER)))  # a number picks
 
@@ -258,7 +259,7 @@ class RunPanel:
         self._plotted = 0
         self._verdicts, self._focus_jump, self._focus_plotted = {}, None, None
         c.focus_sample.max = len(guides) * options.samples - 1
-        self._run_view.new_run(len(guides))
+        self._run_view.new_run(len(guides), options.samples)
         c.set_run_guides(guides, self.loop.want)
         c.set_events(0)
         c.event_text.content = "Press **Stitch** after a run."
@@ -489,7 +490,15 @@ class RunPanel:
         if focus is not None and ghost is None:
             ghost = history.sample_path(frame.t, *focus)[waypoint]
         self._run_view.show_step(
-            frame, waypoint, c.arrows_on(), float(c.arrow_scale.value), c.samples_on.value, focus, ghost
+            frame,
+            waypoint,
+            c.arrows_on(),
+            float(c.arrow_scale.value),
+            c.samples_on.value,
+            focus,
+            ghost,
+            c.every_arrow.value,
+            stitched=trace is not None and trace.final_hands is not None,
         )
         c.readout.content = readout(history, frame, self._exact)
         if len(history) != self._plotted:

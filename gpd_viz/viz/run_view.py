@@ -6,8 +6,11 @@ arrays to the existing nodes, so a scrub is one small update per node.
 
 Colours: samples run from blue (lowest cost at this step) to orange (highest); the
 best sample (lowest cost among the free ones) is thick and black; each guide has its own
-colour for its control polygons and gradient arrows. Stitching: colliding windows
-red, RRT-Connect stitches yellow, the final path green.
+colour for its control polygons (light) and gradient arrows. Stitching: colliding windows
+red, RRT-Connect stitches yellow, the final path green and thickest. :data:`LEGEND` says so in the panel.
+
+At 7 guides x 32 samples every sample's arrows hid the robot and the paths: by default each guide's
+arrows are drawn for its best and worst sample only, each capped at :data:`ARROW_CAP`.
 
 A focused sample (:mod:`gpd_viz.viz.focus`) has the control polygon and arrow nodes to itself,
 its path is drawn thick in magenta, and the other samples' paths stay on in light grey.
@@ -42,10 +45,22 @@ BEST_COLOR = (15, 15, 15)
 FOCUS_COLOR, DIM_COLOR = (220, 0, 140), (205, 205, 205)
 WINDOW_COLOR, STITCH_COLOR, FINAL_COLOR = (230, 30, 30), (255, 200, 0), (30, 190, 60)
 WAYPOINT_GHOST = (40, 110, 230, 0.45)
+# Drawn lengths: an arrow is capped so that no sample's update reaches across the scene at any scale.
+ARROW_CAP = 0.08  # m
+MANY_SAMPLES = 64  # above this many samples in a run, their paths are thinner, and hidden once stitched
+CONTROL_LIGHTEN = 0.55  # control polygons and points, a share of the way to white: behind the paths, not on them
 EMPTY = np.zeros((1, 2, 3), dtype=np.float32)  # viser wants at least one segment; hidden nodes hold this
 # Per-vertex from the start for nodes whose colours change per step: viser 1.1 draws a segment node made
 # with one colour in grey once it gets per-vertex colours (when the browser drew it before the update).
 EMPTY_COLORS = np.zeros((1, 2, 3), dtype=np.uint8)
+
+
+LEGEND = (
+    "**Colours:** paths blue (low cost at this step) to orange (high); **black**: the best sample; light: "
+    "control polygons and points, in their guide's colour; arrows: each guide's pull on its best and worst "
+    "sample (magenta: the focused sample); stitching: red windows collide, yellow stitches, **green** the "
+    "final path."
+)
 
 
 def guide_color(index: int) -> tuple[int, int, int]:
@@ -63,6 +78,25 @@ def drawn_waypoints(horizon: int) -> np.ndarray:
     return np.unique(np.r_[0:horizon:2, horizon - 1])
 
 
+def lighten(rgb: np.ndarray, share: float) -> np.ndarray:
+    """Colours (..., 3) uint8 moved ``share`` of the way to white: viser's lines and points have no opacity."""
+    return (rgb + share * (255 - rgb.astype(float))).astype(np.uint8)
+
+
+def arrow_samples(cost: np.ndarray, every: bool) -> np.ndarray:
+    """(N,) one guide's costs -> the samples whose arrows are drawn: all, or its best and worst at this step
+    (where the guide pulls hardest and where it has least to do)."""
+    return np.arange(len(cost)) if every else np.unique([int(cost.argmin()), int(cost.argmax())])
+
+
+def arrow_ends(start: np.ndarray, moved: np.ndarray, scale: float, cap: float = ARROW_CAP) -> np.ndarray:
+    """(M, 3) arrow starts and the guided update's ends -> (M, 3) drawn ends: ``scale`` times the displacement,
+    no longer than ``cap``, in its direction."""
+    d = scale * (moved - start)
+    length = np.linalg.norm(d, axis=-1, keepdims=True)
+    return start + d * np.minimum(1.0, cap / np.maximum(length, 1e-12))
+
+
 def cost_colors(cost: np.ndarray, segments_each: int) -> np.ndarray:
     """(G, N) costs -> (G * N * segments_each, 2, 3) colours, blue (low) to orange (high) on a log scale."""
     level = np.log1p(np.maximum(cost, 0)).ravel()
@@ -78,6 +112,7 @@ class RunView:
     def __init__(self, server: viser.ViserServer, urdf: yourdfpy.URDF, finger_opening: float):
         self._server = server
         self._runs = 0
+        self._many = False  # this run has more than MANY_SAMPLES samples
         self._root: viser.FrameHandle | None = None
         self._urdf, self._opening = urdf, finger_opening
         # The ghost's meshes are sent once per server, not once per run.
@@ -142,23 +177,28 @@ class RunView:
             self._root = None
         self._ghost_root.visible = False
 
-    def new_run(self, guides: int) -> None:
-        """Fresh nodes for a run of ``guides`` guides."""
+    def new_run(self, guides: int, samples: int = 1) -> None:
+        """Fresh nodes for a run of ``guides`` guides x ``samples`` samples (thinner paths when there are many)."""
         self.clear()
         self._runs += 1
+        self._many = guides * samples > MANY_SAMPLES
         scene = self._server.scene
         # A name other than the last run's, so that nothing of the old run is updated under the new one's
         # name; but only two names, so that viser's buffer for new clients keeps two runs' removals, not all.
         self._root = scene.add_frame(f"/run_{self._runs % 2}", show_axes=False)
         root = self._root.name
         self._control = scene.add_line_segments(
-            f"{root}/control_polygons", EMPTY, EMPTY_COLORS, thickness=1.5, thickness_units="screen"
+            f"{root}/control_polygons", EMPTY, EMPTY_COLORS, thickness=1.0, thickness_units="screen"
         )
         self._control_points = scene.add_point_cloud(
-            f"{root}/control_points", EMPTY[0], EMPTY_COLORS[0], point_size=0.012, point_shape="circle"
+            f"{root}/control_points", EMPTY[0], EMPTY_COLORS[0], point_size=0.006, point_shape="circle"
         )
         self._paths = scene.add_line_segments(
-            f"{root}/trajectories", EMPTY, EMPTY_COLORS, thickness=2.0, thickness_units="screen"
+            f"{root}/trajectories",
+            EMPTY,
+            EMPTY_COLORS,
+            thickness=1.0 if self._many else 2.0,
+            thickness_units="screen",
         )
         self._best = scene.add_line_segments(f"{root}/best", EMPTY, BEST_COLOR, thickness=5.0, thickness_units="screen")
         self._focused = scene.add_line_segments(
@@ -185,7 +225,7 @@ class RunView:
             f"{stitch}/stitches", EMPTY, STITCH_COLOR, thickness=6.0, thickness_units="screen"
         )
         self._final = scene.add_line_segments(
-            f"{stitch}/final", EMPTY, FINAL_COLOR, thickness=6.0, thickness_units="screen"
+            f"{stitch}/final", EMPTY, FINAL_COLOR, thickness=9.0, thickness_units="screen"
         )
         self._marker = scene.add_icosphere(f"{stitch}/event", radius=0.025, color=WINDOW_COLOR, visible=False)
 
@@ -198,9 +238,14 @@ class RunView:
         samples_on: bool,
         focus: tuple[int, int] | None = None,
         ghost: np.ndarray | None = None,
+        every_arrow: bool = False,
+        stitched: bool = False,
     ) -> None:
         """Draw one step, all samples or only ``focus`` (guide, sample) with the others' paths dimmed; the
-        ghost robot stands at ``ghost`` (7,), by default at ``waypoint`` of the best trajectory."""
+        ghost robot stands at ``ghost`` (7,), by default at ``waypoint`` of the best trajectory. Arrows are
+        drawn for each guide's best and worst sample (``every_arrow``: for all), or for the focused one.
+        Once ``stitched``, the samples' paths are grey, and with many samples hidden: lines in front of the
+        final path hide it, and 224 paths are in front of most of it."""
         if self._root is None:
             return
         g, n, length, _ = frame.control.shape
@@ -209,6 +254,9 @@ class RunView:
         guides, samples = (np.arange(g), slice(None)) if focus is None else (np.array([focus[0]]), [focus[1]])
         control = frame.control[guides][:, samples]
         owners = np.repeat(guide_rgb[guides], control.shape[1], axis=0)
+        if focus is None:
+            owners = lighten(owners, CONTROL_LIGHTEN)
+        samples_on = samples_on and not (stitched and self._many)
         with self._server.atomic():
             self._control.visible = self._control_points.visible = samples_on or focus is not None
             self._paths.visible = samples_on
@@ -221,7 +269,8 @@ class RunView:
                 drawn = frame.paths[:, :, drawn_waypoints(frame.paths.shape[2])]
                 self._paths.points = polylines(drawn)
                 colors = cost_colors(frame.cost, drawn.shape[2] - 1)
-                self._paths.colors = colors if focus is None else np.broadcast_to(np.uint8(DIM_COLOR), colors.shape)
+                dim = focus is not None or stitched
+                self._paths.colors = np.broadcast_to(np.uint8(DIM_COLOR), colors.shape) if dim else colors
             self._best.visible = focus is None
             self._best.points = polylines(frame.paths[frame.best])
             self._focused.visible = focus is not None
@@ -231,8 +280,9 @@ class RunView:
                 on = i < len(arrows_on) and arrows_on[i] and i in guides
                 arrows.visible = tips.visible = on
                 if on:
-                    start = frame.arrow_from[i, samples].reshape(-1, 3)
-                    end = start + arrow_scale * (frame.arrow_to[i, samples].reshape(-1, 3) - start)
+                    drawn = samples if focus is not None else arrow_samples(frame.cost[i], every_arrow)
+                    start = frame.arrow_from[i, drawn].reshape(-1, 3)
+                    end = arrow_ends(start, frame.arrow_to[i, drawn].reshape(-1, 3), arrow_scale)
                     arrows.points = np.stack([start, end], axis=1).astype(np.float32)
                     tips.points = end.astype(np.float32)
             self.show_ghost(frame.best_q[waypoint] if ghost is None else ghost)
