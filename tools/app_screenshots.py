@@ -40,7 +40,7 @@ def main() -> None:
         browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
         try:
             page = open_page(browser, url, VIEWPORT)
-            run_once(page)
+            run_once(page, 1)
             slider = page.locator('[role=slider][aria-valuemax="64"]').first
             slider.focus()
             page.keyboard.press("Home")

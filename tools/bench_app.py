@@ -288,7 +288,7 @@ def page_runs(args) -> None:
                 for _step in diffusion_steps(planner, context, options, PRESETS[planner.preset]):
                     pass
                 bare_s.append(time.perf_counter() - t0)
-                page_s.append(run_once(page))
+                page_s.append(run_once(page, repeat + 1))
                 said = page.get_by_text("done in").first.inner_text().split("done in")[1].split()[0]
                 print(
                     f"{'warm-up: ' if repeat == 0 else ''}bare {bare_s[-1]:.2f} s, page {page_s[-1]:.2f} s "

@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 import psutil
-from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from playwright.sync_api import sync_playwright
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,27 +68,14 @@ def rss_mb(process: subprocess.Popen) -> float:
     return psutil.Process(process.pid).memory_info().rss / 2**20
 
 
-LOST_CLICK_S = 30.0  # s after Run without the page's "done in" going: the press is taken as lost, and repeated
-lost_clicks = 0
+def run_once(page, number: int) -> float:
+    """Press Run and wait until the page says run ``number`` is done; the seconds that took.
 
-
-def run_once(page) -> float:
-    """Press Run and wait until the page says done; the seconds that took (from the press that took)."""
-    global lost_clicks
-    # The new run's "Running ..." message, which replaces the last run's "done in" for a second or more.
-    started = (
-        "() => { const text = document.body.innerText; return text.includes('Running') || !text.includes('done in'); }"
-    )
-    while True:
-        t0 = time.perf_counter()
-        page.get_by_role("button", name="Run").click()
-        try:
-            page.wait_for_function(started, timeout=LOST_CLICK_S * 1000, polling=100)
-            break
-        except PlaywrightTimeout:
-            lost_clicks += 1
-            print(f"  Run pressed, but the page still says 'done in' after {LOST_CLICK_S:.0f} s: pressing again")
-    page.get_by_text("done in").first.wait_for(timeout=RUN_TIMEOUT_MS)
+    The run's number, not a "Running" message, says which run is done: a busy page may render the
+    start and the end of a short run in one frame."""
+    t0 = time.perf_counter()
+    page.get_by_role("button", name="Run").click()
+    page.get_by_text(f"(run {number}) done in").first.wait_for(timeout=RUN_TIMEOUT_MS)
     return time.perf_counter() - t0
 
 
@@ -116,7 +102,7 @@ def main() -> None:
                 if name != planner:
                     choose(page, "Planner", name)
                     planner = name
-                seconds = run_once(page)
+                seconds = run_once(page, i + 1)
                 figures.append(rss_mb(process))
                 print(
                     f"run {i + 1:3d} {name:7s} {SCENES[scene]:14s} {seconds:5.1f} s  rss {figures[-1]:7.0f} MB",
@@ -128,7 +114,7 @@ def main() -> None:
             process.wait(timeout=10)
     print(
         f"rss after run 1: {figures[0]:.0f} MB, after run {len(figures)}: {figures[-1]:.0f} MB, "
-        f"growth {figures[-1] - figures[0]:+.0f} MB, peak {max(figures):.0f} MB; Run presses lost: {lost_clicks}"
+        f"growth {figures[-1] - figures[0]:+.0f} MB, peak {max(figures):.0f} MB"
     )
 
 

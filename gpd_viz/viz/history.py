@@ -103,8 +103,17 @@ class RunHistory:
     The planner thread appends while GUI callbacks read, so access goes through a lock.
     """
 
-    def __init__(self, planner: str, guides: tuple[Guide, ...], samples: int, seed: int, context: Context | None):
-        self.planner, self.guides, self.samples, self.seed = planner, guides, samples, seed
+    def __init__(
+        self,
+        planner: str,
+        guides: tuple[Guide, ...],
+        samples: int,
+        seed: int,
+        context: Context | None,
+        number: int = 0,
+    ):
+        """``number``: the run's place among the app's runs, which its messages give."""
+        self.planner, self.guides, self.samples, self.seed, self.number = planner, guides, samples, seed, number
         self._context = context  # its robot makes the frames
         self._lock = threading.Lock()
         self._steps: list[Step] = []

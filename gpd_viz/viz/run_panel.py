@@ -77,6 +77,7 @@ class RunPanel:
         self._problem: str | None = None
         self._worker: Worker | None = None
         self._busy: str | None = None  # "run" or "stitch" while that worker works
+        self._runs = 0  # runs started since the app started: the messages number them
         self._history: RunHistory | None = None
         self._trace: StitchTrace | None = None
         self._exact: np.ndarray | None = None  # (G, N) bool: pybullet passes the run's final samples
@@ -245,7 +246,8 @@ class RunPanel:
             steps=int(c.steps.value),
         )
         c.step_slider.max = options.steps  # the slider scrubs this run's T + 1 records
-        history = RunHistory(name, guides, options.samples, options.seed, context)
+        self._runs += 1
+        history = RunHistory(name, guides, options.samples, options.seed, context, number=self._runs)
         recorder = None
         if self._live is not None:
             recorder = Recorder(None, context, guides, self._live, run_name(context.scene, name, options.seed))
@@ -263,7 +265,7 @@ class RunPanel:
         c.set_run_guides(guides, self.loop.want)
         c.set_events(0)
         c.event_text.content = "Press **Stitch** after a run."
-        self._message(f"Running **{name}**: {len(guides)} guide(s) x {options.samples} samples...")
+        self._message(f"Running **{name}** (run {self._runs}): {len(guides)} guide(s) x {options.samples} samples...")
         started = time.perf_counter()
         worker: Worker
 
@@ -313,8 +315,8 @@ class RunPanel:
         self._busy = None
         colliding = history.steps[-1].colliding.cpu().numpy()
         self._message(
-            f"**{history.planner}** done in {run_s:.1f} s: {int((~colliding).sum())} of {colliding.size} "
-            f"samples collision-free (sphere model); **{int(passed.sum())} of {passed.size} pass "
+            f"**{history.planner}** (run {history.number}) done in {run_s:.1f} s: {int((~colliding).sum())} of "
+            f"{colliding.size} samples collision-free (sphere model); **{int(passed.sum())} of {passed.size} pass "
             f"pybullet** (exact check along the path, {check_s:.1f} s). **Stitch** next, or scrub the "
             "steps."
         )
