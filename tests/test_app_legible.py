@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gpd_viz.viz.run_view import ARROW_CAP, FINAL_COLOR, arrow_ends, arrow_samples
+from gpd_viz.viz.run_view import ARROW_CAP, FINAL_COLOR, MANY_SAMPLES, arrow_ends, arrow_samples, shown_samples
 from utils import needs_chromium, open_page, pixels, start_app
 
 LEGIBLE_VIEWPORT = {"width": 1400, "height": 850}  # the size the app was judged at
@@ -26,6 +26,17 @@ def test_arrows_are_drawn_for_each_guides_best_and_worst_sample():
     assert arrow_samples(cost, every=False).tolist() == [1, 2]
     assert arrow_samples(cost, every=True).tolist() == [0, 1, 2, 3]
     assert arrow_samples(np.ones(1), every=False).tolist() == [0]
+
+
+def test_above_many_samples_each_guides_lowest_cost_paths_are_drawn():
+    rng = np.random.default_rng(0)
+    cost = rng.random((7, 32))
+    shown = shown_samples(cost, every=False)
+    assert shown.shape == (7, MANY_SAMPLES // 7)
+    for g in range(7):
+        assert set(shown[g]) == set(np.argsort(cost[g])[: MANY_SAMPLES // 7])
+    assert shown_samples(cost, every=True).shape == (7, 32)
+    assert shown_samples(cost[:2], every=False).shape == (2, 32)  # 64 samples: all of them
 
 
 def _final_pixels(png: bytes) -> int:

@@ -71,8 +71,10 @@ class Controls:
             self.arrow_scale = gui.add_slider(
                 "Arrow scale", 0.5, 20.0, 0.5, 5.0, hint="gradient arrows: the update's displacement times this"
             )
-            self.every_arrow = gui.add_checkbox(
-                "Every sample's arrows", False, hint="off: each guide's best and worst sample only"
+            self.every = gui.add_checkbox(
+                "Every sample",
+                False,
+                hint="off: arrows for each guide's best and worst sample; above 64 samples, the lowest-cost paths",
             )
             self._arrow_folder = gui.add_folder("Gradient arrows")
             self.arrow_boxes: list[viser.GuiCheckboxHandle] = []

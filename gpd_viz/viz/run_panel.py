@@ -102,7 +102,7 @@ class RunPanel:
         c.play.on_click(lambda _: post(self._play))
         c.save.on_click(lambda _: post(self._save))
         c.download.on_click(lambda event: post(lambda: self._download(event.client)))
-        redrawn = (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.every_arrow, c.event, c.focus)
+        redrawn = (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.every, c.event, c.focus)
         for widget in (*redrawn, c.focus_sample):
             widget.on_update(lambda _: self.loop.want())
         c.focus_sample.on_update(lambda _: post(lambda: setattr(c.focus, "value", NUMBER)))  # a number picks
@@ -499,7 +499,7 @@ class RunPanel:
             c.samples_on.value,
             focus,
             ghost,
-            c.every_arrow.value,
+            c.every.value,
             stitched=trace is not None and trace.final_hands is not None,
         )
         c.readout.content = readout(history, frame, self._exact)

@@ -9,8 +9,9 @@ best sample (lowest cost among the free ones) is thick and black; each guide has
 colour for its control polygons (light) and gradient arrows. Stitching: colliding windows
 red, RRT-Connect stitches yellow, the final path green and thickest. :data:`LEGEND` says so in the panel.
 
-At 7 guides x 32 samples every sample's arrows hid the robot and the paths: by default each guide's
-arrows are drawn for its best and worst sample only, each capped at :data:`ARROW_CAP`.
+At 7 guides x 32 samples every sample's arrows and paths hid the robot: by default each guide's arrows are
+drawn for its best and worst sample only, each capped at :data:`ARROW_CAP`, and above :data:`MANY_SAMPLES`
+samples the paths of each guide's lowest-cost samples only.
 
 A focused sample (:mod:`gpd_viz.viz.focus`) has the control polygon and arrow nodes to itself,
 its path is drawn thick in magenta, and the other samples' paths stay on in light grey.
@@ -47,7 +48,7 @@ WINDOW_COLOR, STITCH_COLOR, FINAL_COLOR = (230, 30, 30), (255, 200, 0), (30, 190
 WAYPOINT_GHOST = (40, 110, 230, 0.45)
 # Drawn lengths: an arrow is capped so that no sample's update reaches across the scene at any scale.
 ARROW_CAP = 0.08  # m
-MANY_SAMPLES = 64  # above this many samples in a run, their paths are thinner, and hidden once stitched
+MANY_SAMPLES = 64  # above this many samples: the 64 lowest-cost paths, thinner, hidden once stitched
 CONTROL_LIGHTEN = 0.55  # control polygons and points, a share of the way to white: behind the paths, not on them
 EMPTY = np.zeros((1, 2, 3), dtype=np.float32)  # viser wants at least one segment; hidden nodes hold this
 # Per-vertex from the start for nodes whose colours change per step: viser 1.1 draws a segment node made
@@ -87,6 +88,15 @@ def arrow_samples(cost: np.ndarray, every: bool) -> np.ndarray:
     """(N,) one guide's costs -> the samples whose arrows are drawn: all, or its best and worst at this step
     (where the guide pulls hardest and where it has least to do)."""
     return np.arange(len(cost)) if every else np.unique([int(cost.argmin()), int(cost.argmax())])
+
+
+def shown_samples(cost: np.ndarray, every: bool) -> np.ndarray:
+    """(G, N) costs -> (G, K) the samples whose paths and control polygons are drawn: all of them, or with more
+    than MANY_SAMPLES in all, each guide's K = MANY_SAMPLES // G lowest-cost ones at this step."""
+    g, n = cost.shape
+    if every or g * n <= MANY_SAMPLES:
+        return np.broadcast_to(np.arange(n), (g, n))
+    return np.argsort(cost, axis=1, kind="stable")[:, : max(1, MANY_SAMPLES // g)]
 
 
 def arrow_ends(start: np.ndarray, moved: np.ndarray, scale: float, cap: float = ARROW_CAP) -> np.ndarray:
@@ -238,12 +248,13 @@ class RunView:
         samples_on: bool,
         focus: tuple[int, int] | None = None,
         ghost: np.ndarray | None = None,
-        every_arrow: bool = False,
+        every: bool = False,
         stitched: bool = False,
     ) -> None:
         """Draw one step, all samples or only ``focus`` (guide, sample) with the others' paths dimmed; the
         ghost robot stands at ``ghost`` (7,), by default at ``waypoint`` of the best trajectory. Arrows are
-        drawn for each guide's best and worst sample (``every_arrow``: for all), or for the focused one.
+        drawn for each guide's best and worst sample, or for the focused one; above MANY_SAMPLES samples,
+        paths and control polygons for each guide's lowest-cost ones (``every``: all arrows and paths).
         Once ``stitched``, the samples' paths are grey, and with many samples hidden: lines in front of the
         final path hide it, and 224 paths are in front of most of it."""
         if self._root is None:
@@ -252,10 +263,13 @@ class RunView:
         guide_rgb = np.array([guide_color(i) for i in range(g)], dtype=np.uint8)
         # Whose control polygons and arrows are drawn: every sample's, or the focused one's.
         guides, samples = (np.arange(g), slice(None)) if focus is None else (np.array([focus[0]]), [focus[1]])
-        control = frame.control[guides][:, samples]
-        owners = np.repeat(guide_rgb[guides], control.shape[1], axis=0)
+        shown = shown_samples(frame.cost, every)  # (G, K)
         if focus is None:
-            owners = lighten(owners, CONTROL_LIGHTEN)
+            control = np.take_along_axis(frame.control, shown[..., None, None], axis=1)
+            owners = lighten(np.repeat(guide_rgb, shown.shape[1], axis=0), CONTROL_LIGHTEN)
+        else:
+            control = frame.control[guides][:, samples]
+            owners = np.repeat(guide_rgb[guides], control.shape[1], axis=0)
         samples_on = samples_on and not (stitched and self._many)
         with self._server.atomic():
             self._control.visible = self._control_points.visible = samples_on or focus is not None
@@ -267,8 +281,9 @@ class RunView:
                 self._control_points.colors = np.repeat(owners, length, axis=0)
             if samples_on:
                 drawn = frame.paths[:, :, drawn_waypoints(frame.paths.shape[2])]
+                drawn = np.take_along_axis(drawn, shown[..., None, None], axis=1)
                 self._paths.points = polylines(drawn)
-                colors = cost_colors(frame.cost, drawn.shape[2] - 1)
+                colors = cost_colors(np.take_along_axis(frame.cost, shown, axis=1), drawn.shape[2] - 1)
                 dim = focus is not None or stitched
                 self._paths.colors = np.broadcast_to(np.uint8(DIM_COLOR), colors.shape) if dim else colors
             self._best.visible = focus is None
@@ -280,7 +295,7 @@ class RunView:
                 on = i < len(arrows_on) and arrows_on[i] and i in guides
                 arrows.visible = tips.visible = on
                 if on:
-                    drawn = samples if focus is not None else arrow_samples(frame.cost[i], every_arrow)
+                    drawn = samples if focus is not None else arrow_samples(frame.cost[i], every)
                     start = frame.arrow_from[i, drawn].reshape(-1, 3)
                     end = arrow_ends(start, frame.arrow_to[i, drawn].reshape(-1, 3), arrow_scale)
                     arrows.points = np.stack([start, end], axis=1).astype(np.float32)
