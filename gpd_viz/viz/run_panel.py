@@ -289,6 +289,7 @@ class RunPanel:
                 recorder.log_samples(history.frames)  # the per-sample entities, once per run, as Save writes them
                 recorder.flush()  # says now if the viewer went away during the run
             give_back_freed_memory()  # the run's scratch, and the run before it, which this one replaced
+            threading.Thread(target=self._make_frames, args=(history,), daemon=True, name="gpd-frames").start()
 
         worker = Worker(
             lambda: diffusion_steps(PLANNERS[name], context, options, guides),
@@ -300,6 +301,14 @@ class RunPanel:
         self._worker, self._busy = worker.start(), "run"
         if not free:
             worker.allow()
+
+    def _make_frames(self, history: RunHistory) -> None:
+        """Make the frames that the live run did not draw, newest first, so that scrubbing back finds them
+        made; stops once another run replaces this one."""
+        for t in range(len(history)):
+            if history is not self._history:
+                return
+            history.frame_at(t)
 
     def _follow(self, history: RunHistory, t: int) -> None:
         """Show the newest step of the run that is streaming."""
