@@ -365,14 +365,15 @@ def main() -> None:
             print(f"{'warm-up: ' if repeat == 0 else ''}bare {bare_s[-1]:.2f} s, app {app_s[-1]:.2f} s", flush=True)
         bare_s, app_s = bare_s[1:], app_s[1:]
         page.get_by_text("Step t = 0 ").wait_for()
-        latencies = scrub_latencies(page, presses=20)
+        latencies = scrub_latencies(page, presses=40)
         browser.close()
     server.stop()
     ratio = statistics.median(app_s) / statistics.median(bare_s)
     print(
         f"{args.planner} x {args.samples}: bare median {statistics.median(bare_s):.2f} s, app median "
         f"{statistics.median(app_s):.2f} s, ratio {ratio:.2f}; scrub latency median "
-        f"{statistics.median(latencies):.1f} ms, max {max(latencies):.1f} ms ({len(latencies)} scrubs)"
+        f"{statistics.median(latencies):.1f} ms, p95 {statistics.quantiles(latencies, n=20)[-1]:.1f} ms, "
+        f"max {max(latencies):.1f} ms ({len(latencies)} scrubs)"
     )
 
 
