@@ -30,7 +30,7 @@ import numpy as np
 
 from ..clock import Clock
 from ..ray_cluster import init_ray
-from .packing import packed_shards, part_paths, read_part, shard_files, shard_index
+from .packing import packed_shards, part_paths, read_part_arrays, shard_files, shard_index
 
 FORMAT = "gpd_viz.dataset/1"
 
@@ -280,7 +280,7 @@ def summarise(out: str | Path) -> dict:
     fit_errors = []
     packed: set[int] = set()
     for path in part_paths(Path(out)):
-        part = read_part(path)
+        part = read_part_arrays(path)
         for stats in json.loads(str(part["stats"])).values():
             total.update(stats)
             total["shards"] += 1

@@ -55,7 +55,7 @@ def packed_shards(folder: Path) -> set[int]:
     """The shard indices that the folder's parts hold."""
     done: set[int] = set()
     for path in part_paths(folder):
-        done.update(int(k) for k in read_part(path)["shards"])
+        done.update(int(k) for k in read_part_arrays(path)["shards"])
     return done
 
 
@@ -74,6 +74,16 @@ def dequantise(codes: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarr
 
 def read_part(path: Path) -> dict[str, np.ndarray]:
     """A part's arrays, checked, with ``alpha`` (N, 7, 8) and ``waypoints`` (N, 50, 7) float32 restored."""
+    arrays = read_part_arrays(path)
+    alpha = dequantise(arrays["alpha_q"], arrays["alpha_low"], arrays["alpha_high"])
+    arrays["alpha"] = alpha.astype(np.float32)
+    waypoints = bernstein.decode(torch.from_numpy(alpha)).transpose(-1, -2) if len(alpha) else torch.zeros(0, 50, 7)
+    arrays["waypoints"] = waypoints.numpy().astype(np.float32)
+    return arrays
+
+
+def read_part_arrays(path: Path) -> dict[str, np.ndarray]:
+    """A part's stored arrays, checked, without restoring the trajectories (for its shards and counts)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}  # reading each member is what detects a truncated file
@@ -83,16 +93,12 @@ def read_part(path: Path) -> dict[str, np.ndarray]:
     missing = [k for k in wanted if k not in arrays]
     if missing:
         raise ValueError(f"{path}: missing arrays {missing}")
-    codes, low, high = arrays["alpha_q"], arrays["alpha_low"], arrays["alpha_high"]
+    codes, low = arrays["alpha_q"], arrays["alpha_low"]
     n = len(arrays["scene_id"])
     if codes.dtype != np.uint16 or codes.ndim != 3 or codes.shape[0] != n or low.shape != (codes.shape[1],):
         raise ValueError(
             f"{path}: expected alpha_q uint16 (N, 7, L) and alpha_low (7,); got {codes.shape}, {low.shape}"
         )
-    alpha = dequantise(codes, low, high)
-    arrays["alpha"] = alpha.astype(np.float32)
-    waypoints = bernstein.decode(torch.from_numpy(alpha)).transpose(-1, -2) if n else torch.zeros(0, 50, 7)
-    arrays["waypoints"] = waypoints.numpy().astype(np.float32)
     return arrays
 
 
