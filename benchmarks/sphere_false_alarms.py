@@ -63,11 +63,12 @@ def deepest_contacts(checker: SphereChecker, q: torch.Tensor) -> list[dict[str, 
     (depth, description); a depth > 0 is a collision."""
     robot = checker.robot
     names = robot.link_names
-    # a sphere's index within its link, as the JSON lists it
-    within = [int((robot.sphere_link[:s] == robot.sphere_link[s]).sum()) for s in range(len(robot.sphere_link))]
+    first, link = robot.obstacle_spheres, robot.sphere_link
 
-    def sphere(s: int) -> str:
-        return f"{names[int(robot.sphere_link[s])]} sphere {within[s]}"
+    def sphere(s: int) -> str:  # its set, link and index among that link's spheres of the set
+        start = 0 if s < first else first
+        kind = "obstacle" if s < first else "self"
+        return f"{names[int(link[s])]} {kind} sphere {int((link[start:s] == link[s]).sum())}"
 
     with torch.no_grad():
         obstacle = checker.obstacle_distance(q).double()  # (K, S, O)
@@ -98,7 +99,7 @@ def false_alarms(scene: Scene, robot: Robot, goal) -> tuple[list[Contact], bool]
     ]
     pinned = SphereChecker(scene, robot, ends=(scene.start, goal))
     path = q[None]  # the two ends as a 2-waypoint path: each end gets its whole allowance
-    flagged = bool(pinned.obstacle_hits(robot.spheres(path), allowance=pinned.path_allowance(2)).any())
+    flagged = bool(pinned.obstacle_hits(pinned.obstacle_centers(path), allowance=pinned.path_allowance(2)).any())
     return contacts, flagged
 
 

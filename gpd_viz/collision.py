@@ -327,6 +327,11 @@ class SphereChecker:
         self.robot = robot
         self.shapes, self.obstacle_names = scene_shapes(scene, robot.dtype, robot.device)
         self.margin = margin
+        # The obstacle spheres' broad-phase arrays: anchors (Ao,), each sphere's group (So,) and reach (So,).
+        obstacle = robot.obstacle_spheres
+        self._anchors = robot.anchors[: robot.obstacle_groups]
+        self._group, self._reach = robot.sphere_group[:obstacle], robot.sphere_reach[:obstacle]
+        self.radii = robot.sphere_radii[:obstacle]  # (So,)
         self.self_pairs = self_collision_pairs(robot)
         self._link_pairs = _group_by_link_pair(robot, self.self_pairs)
         self.end_overlap = self._end_overlap(ends)
@@ -358,14 +363,14 @@ class SphereChecker:
         )
 
     def _end_overlap(self, ends: tuple[np.ndarray, np.ndarray] | None) -> torch.Tensor:
-        """(2, S, O): how far each sphere, grown by the margin, reaches into each obstacle at the start and
-        at the goal (plus ``PIN_SLACK`` where it does), 0 elsewhere and without ``ends``."""
+        """(2, So, O): how far each obstacle sphere, grown by the margin, reaches into each obstacle at the
+        start and at the goal (plus ``PIN_SLACK`` where it does), 0 elsewhere and without ``ends``."""
         robot, count = self.robot, self.shapes.count
         if ends is None or not count:
-            return torch.zeros(2, len(robot.sphere_radii), count, dtype=robot.dtype, device=robot.device)
+            return torch.zeros(2, len(self.radii), count, dtype=robot.dtype, device=robot.device)
         q = torch.as_tensor(np.stack([np.asarray(e, dtype=np.float64) for e in ends]), device=robot.device)
         with torch.no_grad():
-            d = sphere_signed_distance(self.shapes, robot.spheres(q.to(robot.dtype)), robot.sphere_radii + self.margin)
+            d = sphere_signed_distance(self.shapes, self.obstacle_centers(q.to(robot.dtype)), self.radii + self.margin)
         return torch.where(d < 0, PIN_SLACK - d, torch.zeros_like(d))
 
     def pin_weights(self, waypoints: int) -> torch.Tensor:
@@ -377,30 +382,34 @@ class SphereChecker:
         return weights.to(self.robot.dtype).to(self.robot.device)
 
     def path_allowance(self, waypoints: int) -> torch.Tensor:
-        """(H, S, O) metres by which sphere s may overlap obstacle o at waypoint h of a path from the
+        """(H, So, O) metres by which obstacle sphere s may overlap obstacle o at waypoint h of a path from the
         start to the goal: ``w_start(h) * overlap_start[s, o] + w_goal(h) * overlap_goal[s, o]``
         (:meth:`pin_weights`). Zero for a checker without ``ends``: then every overlap counts."""
         w = self.pin_weights(waypoints)
         return w[0, :, None, None] * self.end_overlap[0] + w[1, :, None, None] * self.end_overlap[1]
 
+    def obstacle_centers(self, q: torch.Tensor) -> torch.Tensor:
+        """(..., 7) -> (..., So, 3) world centres of the obstacle spheres."""
+        return self.robot.spheres(q)[..., : len(self.radii), :]
+
     def distance_bound(self, centers: torch.Tensor) -> torch.Tensor:
-        """(..., S, 3) sphere centres -> (..., S) a lower bound on each centre's signed distance to the obstacles.
+        """(..., So, 3) obstacle sphere centres -> (..., So) a lower bound on each centre's signed distance to
+        the obstacles.
 
         The broad phase: the exact distance of each link's anchor sphere, less the sphere's rigid offset from it
         (distances are 1-Lipschitz), so only about a fifth of the points are evaluated. No gradient.
         Compiled twin: ``gpd_viz.kernel.guide._anchor_distances``.
         """
-        robot = self.robot
         with torch.no_grad():
-            anchor = signed_distance(self.shapes, centers[..., robot.anchors, :]).amin(-1)  # (..., A)
-            return anchor[..., robot.sphere_group] - robot.sphere_reach - BROAD_SLACK
+            anchor = signed_distance(self.shapes, centers[..., self._anchors, :]).amin(-1)  # (..., Ao)
+            return anchor[..., self._group] - self._reach - BROAD_SLACK
 
     def obstacle_hits(
         self, centers: torch.Tensor, bound: torch.Tensor | None = None, allowance: torch.Tensor | None = None
     ) -> torch.Tensor:
-        """(..., S, 3) sphere centres -> (...) bool: some sphere, grown by the margin, penetrates an obstacle
-        deeper than ``allowance`` allows (default: none; :meth:`path_allowance` (H, S, O) for paths whose
-        centres are (..., H, S, 3): its axes are the trailing ones of the centres', repeated over the rest).
+        """(..., So, 3) obstacle sphere centres -> (...) bool: some sphere, grown by the margin, penetrates an
+        obstacle deeper than ``allowance`` allows (default: none; :meth:`path_allowance` (H, So, O) for paths
+        whose centres are (..., H, So, 3): its axes are the trailing ones of the centres', repeated over the rest).
 
         Exact distances only where ``bound`` (default :meth:`distance_bound`) allows a penetration.
         """
@@ -408,7 +417,7 @@ class SphereChecker:
         if not self.shapes.count:
             return hit
         with torch.no_grad():
-            radii = self.robot.sphere_radii + self.margin
+            radii = self.radii + self.margin
             bound = self.distance_bound(centers) if bound is None else bound
             candidates = (bound < radii).flatten().nonzero()[:, 0]
             spheres = radii.shape[0]
@@ -452,9 +461,8 @@ class SphereChecker:
         return apart.norm(dim=-1) - radii[i] - radii[j]
 
     def obstacle_distance(self, q: torch.Tensor) -> torch.Tensor:
-        """(..., 7) -> (..., S, O) signed distance of every robot sphere to every obstacle."""
-        centers = self.robot.spheres(q)
-        return sphere_signed_distance(self.shapes, centers, self.robot.sphere_radii + self.margin)
+        """(..., 7) -> (..., So, O) signed distance of every obstacle sphere to every obstacle."""
+        return sphere_signed_distance(self.shapes, self.obstacle_centers(q), self.radii + self.margin)
 
     def self_distance(self, q: torch.Tensor) -> torch.Tensor:
         """(..., 7) -> (..., P) signed distance between the sphere pairs of links that can meet."""
@@ -467,7 +475,7 @@ class SphereChecker:
         """(..., 7) -> (...) bool: some sphere touches an obstacle (or, optionally, another link)."""
         with torch.no_grad():
             centers = self.robot.spheres(q)
-            hit = self.obstacle_hits(centers)
+            hit = self.obstacle_hits(centers[..., : len(self.radii), :])
             if self_collision:
                 hit.view(-1)[self.close_self_pairs(centers, 2 * self.margin)[0]] = True
             return hit
@@ -527,23 +535,24 @@ def self_collision_pairs(robot: Robot) -> tuple[torch.Tensor, torch.Tensor]:
     collision" pairs). Measured on 3,000 random configurations, the remaining
     pairs miss none of pybullet's self-collisions (tests/test_collision.py).
     """
-    i, j = _self_pairs_cpu(str(robot.urdf), robot.finger_opening, robot.dtype, robot.attached)
+    i, j = _self_pairs_cpu(str(robot.urdf), str(robot.spheres_file), robot.finger_opening, robot.dtype, robot.attached)
     return i.to(robot.device), j.to(robot.device)
 
 
 @functools.lru_cache(maxsize=8)
 def _self_pairs_cpu(
-    urdf: str, finger_opening: float, dtype: torch.dtype, attached: tuple
+    urdf: str, spheres: str, finger_opening: float, dtype: torch.dtype, attached: tuple
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The pairs of :func:`self_collision_pairs`, computed once per robot set-up (every
     SphereChecker, one per scene, would otherwise redo the estimate on ``SELF_PAIR_SAMPLES`` configurations).
     A held object's spheres rank with the link holding it."""
-    robot = Robot(urdf, finger_opening, dtype=dtype, attached=attached)
+    robot = Robot(urdf, finger_opening, dtype=dtype, attached=attached, spheres=spheres)
     rank_of = _chain_ranks(robot)
-    rank = torch.tensor([rank_of[int(k)] for k in robot.sphere_link])
+    first = robot.self_first
+    rank = torch.tensor([rank_of[int(k)] for k in robot.sphere_link[first:]])
     i, j = torch.triu_indices(len(rank), len(rank), offset=1)
     far = (rank[i] - rank[j]).abs() >= SELF_GAP
-    i, j = i[far], j[far]
+    i, j = i[far] + first, j[far] + first
     generator = torch.Generator().manual_seed(0)
     lower, upper = robot.lower, robot.upper
     q = lower + (upper - lower) * torch.rand(SELF_PAIR_SAMPLES, 7, generator=generator, dtype=lower.dtype)
@@ -563,7 +572,7 @@ def _chain_ranks(robot: Robot) -> dict[int, int]:
     chain = [robot.link_index(DEFAULT_GOAL_LINK)]
     while parents[chain[-1]] >= 0:
         chain.append(parents[chain[-1]])
-    with_spheres = set(robot.sphere_link.tolist())
+    with_spheres = set(robot.sphere_link[robot.self_first :].tolist())
     rank = {link: k for k, link in enumerate(link for link in reversed(chain) if link in with_spheres)}
     for link in range(len(parents)):  # parents come before children
         if link not in rank and parents[link] >= 0:

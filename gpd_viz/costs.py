@@ -203,8 +203,8 @@ def _costs(
     _check_shape(guides, q)
     robot = checker.robot
     g, n = q.shape[:2]
-    centers = robot.spheres(q)  # (G, N, H, S, 3)
-    radii = robot.sphere_radii
+    spheres = robot.spheres(q)  # (G, N, H, S, 3): the obstacle spheres, then the self set
+    centers, radii = spheres[..., : len(checker.radii), :], checker.radii
     clearance = _per_guide([gd.clearance for gd in guides], q)[:, None, None, None]  # (G, 1, 1, 1)
     inter = [k for k, gd in enumerate(guides) if gd.kind == GuideKind.INTERSECTION]
     sweep = [k for k, gd in enumerate(guides) if gd.kind == GuideKind.SWEPT]
@@ -213,8 +213,8 @@ def _costs(
     collision = q.new_zeros(g, n)
     colliding = None
     if checker.shapes.count:
-        bound = checker.distance_bound(centers)  # (G, N, H, S) <= d(x_hs)
-        allowance = checker.path_allowance(q.shape[2]).to(q.dtype)  # (H, S, O) >= 0: bounds stay bounds
+        bound = checker.distance_bound(centers)  # (G, N, H, So) <= d(x_hs)
+        allowance = checker.path_allowance(q.shape[2]).to(q.dtype)  # (H, So, O) >= 0: bounds stay bounds
         if inter:  # at the waypoints
             candidates = bound[inter] - radii < clearance[inter]
             depth = _penetration(checker.shapes, centers[inter], radii, clearance[inter], candidates, allowance)
@@ -236,7 +236,7 @@ def _costs(
     terms["collision"] = collision
     over = (q - robot.upper + LIMIT_MARGIN).clamp_min(0) + (robot.lower + LIMIT_MARGIN - q).clamp_min(0)
     terms["limits"] = over.square().sum((-2, -1)) * _per_guide([gd.limit_weight for gd in guides], q)[:, None]
-    sub = centers[:, :, ::SELF_STRIDE]
+    sub = spheres[:, :, ::SELF_STRIDE]
     config, pair = checker.close_self_pairs(sub, SELF_CLEARANCE)  # (K,): every other term is 0
     gap = checker.self_gap(sub, config, pair)  # again, now with the gradient, on the few close pairs
     depth = q.new_zeros(g * n).index_add(0, config // sub.shape[2], (SELF_CLEARANCE - gap).clamp_min(0).square())

@@ -13,13 +13,15 @@ Collision spheres: ``assets/panda_spheres.json``, fitted by :mod:`gpd_viz.sphere
 to the convex hulls of the URDF's collision meshes (the shapes pybullet collides),
 so that every hull point lies inside a sphere of its link. The sphere model is
 therefore conservative: a configuration whose spheres are clear of an obstacle
-is clear under pybullet too.
+is clear under pybullet too. Two sets: obstacle spheres, within 1 cm of the hulls,
+and a coarse set for the self-collision pairs, whose count grows with its square.
 """
 
 from __future__ import annotations
 
 import functools
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +36,8 @@ from .scene import DEFAULT_FINGER_OPENING, Attached, Box
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # the Panda's usual "ready" pose
 SPHERES_FILE = Path(__file__).with_name("assets") / "panda_spheres.json"
+FINE_SPHERES_FILE = SPHERES_FILE.with_name("panda_spheres_1cm.json")  # obstacle spheres within 1 cm of the hulls
+SPHERES_ENV = "GPD_VIZ_SPHERES"  # names another sphere file for every Robot built without one
 
 
 def panda_urdf_path() -> Path:
@@ -93,17 +97,70 @@ def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], tuple[tuple[float, float]
     return tuple(frames), tuple(limits[j] for j in ARM_JOINTS)
 
 
-def _load_spheres(names: list[str]) -> tuple[list[int], list[list[float]], list[float]]:
-    data = json.loads(SPHERES_FILE.read_text())
-    link_index, centers, radii = [], [], []
-    for link, spheres in data["links"].items():
-        if link not in names:
-            raise ValueError(f"{SPHERES_FILE}: sphere model names link {link!r}, which this URDF lacks")
-        for s in spheres:
-            link_index.append(names.index(link))
-            centers.append(s["center"])
-            radii.append(s["radius"])
-    return link_index, centers, radii
+def _fixed_links(frames: tuple[_Frame, ...]) -> set[str]:
+    """Links that no arm joint moves: the root and what is rigidly fixed to it."""
+    fixed: set[int] = set()
+    for k, f in enumerate(frames):  # parents come first
+        if f.arm_index < 0 and not f.mimic_finger and (f.parent < 0 or f.parent in fixed):
+            fixed.add(k)
+    return {frames[k].name for k in fixed}
+
+
+@dataclass
+class _SphereSet:
+    """Spheres as parallel lists: frame index, centre in that frame, radius, broad-phase cluster label."""
+
+    frame: list[int]
+    center: list[list[float]]
+    radius: list[float]
+    cluster: list[int]
+
+    def add(self, frame: int, centers: list[list[float]], radius: list[float], cluster: list[int]) -> None:
+        self.frame += [frame] * len(centers)
+        self.center += centers
+        self.radius += radius
+        self.cluster += cluster
+
+
+def _load_spheres(path: Path, names: list[str], fixed: set[str]) -> tuple[_SphereSet, _SphereSet, bool]:
+    """The obstacle and self spheres of a sphere file (:mod:`gpd_viz.sphere_fit`), cluster labels unique
+    across links, and whether the two sets are the same spheres. Links in ``fixed`` (not moved by any joint)
+    get no obstacle spheres: their contacts are those of every configuration, the start's included, which
+    pybullet checks."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: cannot read the sphere file ({e})") from None
+    sets = []
+    for key in ("obstacle_spheres", "self_spheres"):
+        links = data.get(key) if isinstance(data, dict) else None
+        if not isinstance(links, dict) or not links:
+            raise ValueError(f"{path}: field {key!r} must map link names to lists of spheres")
+        out = _SphereSet([], [], [], [])
+        for link, spheres in links.items():
+            if link not in names:
+                raise ValueError(f"{path}: {key} names link {link!r}, which this URDF lacks")
+            if key == "obstacle_spheres" and link in fixed:
+                continue
+            try:
+                centers = [[float(v) for v in sp["center"]] for sp in spheres]
+                radii = [float(sp["radius"]) for sp in spheres]
+                labels = [int(sp.get("cluster", 0)) for sp in spheres]
+            except (KeyError, TypeError, ValueError) as e:
+                raise ValueError(
+                    f"{path}: {key}[{link!r}]: each sphere needs a center [x, y, z] and a radius ({e})"
+                ) from None
+            if any(len(c) != 3 for c in centers) or any(not r > 0 for r in radii):
+                raise ValueError(f"{path}: {key}[{link!r}]: a centre is not 3 numbers or a radius is not positive")
+            base = max(out.cluster, default=-1) + 1
+            out.add(names.index(link), centers, radii, [base + k for k in labels])
+        sets.append(out)
+    same = sets[0].center == [c for f, c in zip(sets[1].frame, sets[1].center) if names[f] not in fixed]
+    return (
+        sets[0],
+        sets[1],
+        same and sets[0].radius == [r for f, r in zip(sets[1].frame, sets[1].radius) if names[f] not in fixed],
+    )
 
 
 def box_spheres(box: Box) -> tuple[list[list[float]], float]:
@@ -123,7 +180,8 @@ def box_spheres(box: Box) -> tuple[list[list[float]], float]:
 class Robot:
     """The Panda arm with a fixed finger opening, on one device and dtype.
 
-    Joint batches are ``(..., 7)`` in ``panda_joint1..7`` order, radians.
+    Joint batches are ``(..., 7)`` in ``panda_joint1..7`` order, radians. ``spheres`` names the sphere file
+    (:mod:`gpd_viz.sphere_fit`); without it, ``$GPD_VIZ_SPHERES`` or the shipped ``SPHERES_FILE``.
     """
 
     def __init__(
@@ -134,8 +192,10 @@ class Robot:
         device: torch.device | str | None = None,
         dtype: torch.dtype = torch.float32,
         attached: tuple[Attached, ...] = (),
+        spheres: str | Path | None = None,
     ):
         self.urdf = Path(urdf) if urdf is not None else panda_urdf_path()
+        self.spheres_file = Path(spheres or os.environ.get(SPHERES_ENV) or SPHERES_FILE)
         self.finger_opening = float(finger_opening)
         self.attached = tuple(attached)
         self.device, self.dtype = torch.device(device or "cpu"), dtype
@@ -149,13 +209,18 @@ class Robot:
         self.sphere_link = torch.tensor(kr.sphere_frame, dtype=torch.long, device=self.device)  # (S,)
         self.sphere_local = torch.tensor(kr.sphere_center, **opts)  # (S, 3) in the link frame
         self.sphere_radii = torch.tensor(kr.sphere_radius, **opts)  # (S,)
-        # Spheres grouped by link: one (3, 3) x (3, k) product per link instead of a gather.
+        # Spheres 0..obstacle_spheres - 1 meet obstacles; spheres self_first.. meet each other.
+        self.obstacle_spheres, self.obstacle_groups = kr.obstacle_spheres, kr.obstacle_groups
+        self.self_first = kr.self_first  # spheres self_first.. form the self pairs
+        # Spheres in runs of one link: one (3, 3) x (3, k) product per run instead of a gather.
+        starts = [0] + [k for k in range(1, len(kr.sphere_frame)) if kr.sphere_frame[k] != kr.sphere_frame[k - 1]]
+        ends = starts[1:] + [len(kr.sphere_frame)]
         self._sphere_groups = [
-            (i, self.sphere_local[self.sphere_link == i].T.contiguous())
-            for i in dict.fromkeys(kr.sphere_frame.tolist())
+            (int(kr.sphere_frame[a]), self.sphere_local[a:b].T.contiguous()) for a, b in zip(starts, ends)
         ]
-        # Broad phases bound a whole link by its anchor sphere (KernelRobot): anchors (A,), sphere_group (S,),
-        # sphere_reach (S,), and anchor_bound (A,), the radius of a ball around each anchor that holds its link.
+        # Broad phases bound each cluster of spheres by its anchor sphere (KernelRobot): anchors (A,),
+        # sphere_group (S,), sphere_reach (S,), and anchor_bound (A,), the radius of a ball around each anchor
+        # that holds its cluster.
         self.anchors = torch.tensor(kr.anchors, device=self.device)
         self.sphere_group = torch.tensor(kr.sphere_group, device=self.device)
         self.sphere_reach = torch.tensor(kr.sphere_reach, **opts)
@@ -175,18 +240,34 @@ class Robot:
     def _describe(self, frames: tuple[_Frame, ...], limits: tuple[tuple[float, float], ...]) -> KernelRobot:
         """The arm with its finger opening and held objects as a :class:`KernelRobot`, its values rounded to
         this robot's dtype: the kernel (float64) and the eager code (this dtype) then see the same robot."""
-        link_index, centers, radii = _load_spheres(self.link_names)
-        for a in self.attached:  # held objects are more spheres of the holding link
+        fixed = _fixed_links(frames)
+        obstacle, self_set, shared = _load_spheres(self.spheres_file, self.link_names, fixed)
+        if shared:  # one set: the self pairs use the obstacle spheres and the fixed links' own
+            keep = [k for k, f in enumerate(self_set.frame) if self.link_names[f] in fixed]
+            self_set = _SphereSet(
+                *([getattr(self_set, n)[k] for k in keep] for n in ("frame", "center", "radius", "cluster"))
+            )
+        for a in self.attached:  # held objects are more spheres of the holding link, in both sets
             if a.link not in self.link_names:
                 raise ValueError(f"attached object {a.box.name!r}: unknown link {a.link!r}")
+            link = self.link_names.index(a.link)
             box_centers, box_radius = box_spheres(a.box)
-            link_index += [self.link_names.index(a.link)] * len(box_centers)
-            centers += box_centers
-            radii += [box_radius] * len(box_centers)
-        # Spheres in runs of one link each (a held object's join its link's): :meth:`spheres` computes them
-        # link by link, in this order.
-        first = {link: k for k, link in reversed(list(enumerate(link_index)))}
-        order = sorted(range(len(link_index)), key=lambda k: first[link_index[k]])
+            radii = [box_radius] * len(box_centers)
+            obstacle.add(link, box_centers, radii, [max(obstacle.cluster) + 1] * len(box_centers))
+            if not shared:
+                own = [c for f, c in zip(self_set.frame, self_set.cluster) if f == link]  # joins its link's group
+                label = own[0] if own else max(self_set.cluster, default=-1) + 1
+                self_set.add(link, box_centers, radii, [label] * len(box_centers))
+        # Obstacle spheres first, then self spheres (with one set: only the fixed links'), each in runs of one
+        # cluster (so of one link): :meth:`spheres` computes them run by run.
+        offset = max(obstacle.cluster) + 1
+        order = [("o", k) for k in sorted(range(len(obstacle.frame)), key=lambda k: obstacle.cluster[k])]
+        order += [("s", k) for k in sorted(range(len(self_set.frame)), key=lambda k: self_set.cluster[k])]
+
+        def pick(field: str) -> list:
+            return [getattr(obstacle if which == "o" else self_set, field)[k] for which, k in order]
+
+        cluster = [obstacle.cluster[k] if which == "o" else offset + self_set.cluster[k] for which, k in order]
         origins = np.array([f.origin for f in frames], dtype=np.float64)  # (F, 4, 4)
         axes = np.array([f.axis for f in frames], dtype=np.float64)
         rotations, positions = origins[:, :3, :3], origins[:, :3, 3]
@@ -205,9 +286,12 @@ class Robot:
             axis=axes,
             lower=rounded([lo for lo, _ in limits]),
             upper=rounded([hi for _, hi in limits]),
-            sphere_frame=[link_index[k] for k in order],
-            sphere_center=rounded([centers[k] for k in order]),
-            sphere_radius=rounded([radii[k] for k in order]),
+            sphere_frame=pick("frame"),
+            sphere_center=rounded(pick("center")),
+            sphere_radius=rounded(pick("radius")),
+            sphere_cluster=cluster,
+            obstacle_spheres=len(obstacle.frame),
+            self_first=0 if shared else len(obstacle.frame),
         )
 
     # ------------------------------------------------------------------ limits

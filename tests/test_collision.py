@@ -4,7 +4,7 @@ import torch
 
 from conftest import SCENES
 from gpd_viz.collision import MAX_STEP, ExactChecker, SphereChecker, compare_with_exact, densify
-from gpd_viz.robot import READY, Robot
+from gpd_viz.robot import FINE_SPHERES_FILE, READY, SPHERES_FILE, Robot
 from gpd_viz.scene import Box, JointGoal, Scene, load_scene
 
 
@@ -97,6 +97,24 @@ def test_sphere_checker_agrees_with_pybullet_and_errs_on_the_safe_side(name):
     assert not (exact_self & ~sphere_self & ~exact_obstacle).any()
     agreement = (exact_obstacle == sphere_obstacle).mean()
     assert exact_obstacle.sum() > 20 and agreement > 0.9, agreement
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["dresser", "tabletop", "cubby", "cubby_holding"])
+def test_the_1cm_spheres_miss_nothing_and_agree_more(name):
+    """3,000 random configurations per bundled scene: neither sphere model calls free what pybullet finds in
+    collision, and the 1 cm model agrees with pybullet at least as often as the coarse one."""
+    scene = load_scene(SCENES / f"{name}.json")
+    agreement = {}
+    for spheres in (SPHERES_FILE, FINE_SPHERES_FILE):
+        robot = Robot(finger_opening=scene.robot.finger_opening, attached=scene.robot.attached, spheres=spheres)
+        q = robot.lower + (robot.upper - robot.lower) * torch.rand(3000, 7, generator=torch.Generator().manual_seed(1))
+        c = compare_with_exact(scene, robot, q)
+        assert not (c["exact_obstacle"] & ~c["sphere_obstacle"]).any(), spheres.name
+        assert not (c["exact_self"] & ~c["sphere_self"] & ~c["exact_obstacle"]).any(), spheres.name
+        assert c["exact_obstacle"].sum() > 100
+        agreement[spheres] = (c["exact_obstacle"] == c["sphere_obstacle"]).mean()
+    assert agreement[FINE_SPHERES_FILE] >= agreement[SPHERES_FILE], agreement
 
 
 def test_sphere_checker_gradients_push_out_of_collision():

@@ -14,7 +14,7 @@ import torch
 from gpd_viz.collision import SphereChecker
 from gpd_viz.costs import PRESETS, Guide, guide_costs_and_collisions, guide_costs_and_gradient
 from gpd_viz.kernel import SPHERE, KernelChecker, KernelRobot, guide
-from gpd_viz.robot import Robot
+from gpd_viz.robot import FINE_SPHERES_FILE, SPHERES_FILE, Robot
 from utils import kernel_scene, scattered_trajectories
 
 
@@ -25,14 +25,18 @@ def _reference(checker, guides, q):
     return {k: v.detach() for k, v in terms.items()}, colliding, grad
 
 
+@pytest.mark.parametrize("spheres", [SPHERES_FILE, FINE_SPHERES_FILE], ids=["coarse", "1cm"])
 @pytest.mark.parametrize("name", ["dresser.json", "tabletop.json", "cubby_holding.json"])
 @pytest.mark.parametrize("noise", [0.05, 0.5])
-def test_kernel_matches_the_reference_in_float64(name, noise):
-    """Same terms, flags and gradients as the eager implementation to rounding, with every guide kind."""
+def test_kernel_matches_the_reference_in_float64(name, noise, spheres):
+    """Same terms, flags and gradients as the eager implementation to rounding, with every guide kind, on both
+    sphere models (the 1 cm one has many clusters per link: lead groups, bounds from them, lazy centres),
+    with the pinned ends' allowance at one end."""
     scene = kernel_scene(name)
-    checker = SphereChecker(scene, Robot(dtype=torch.float64, attached=scene.robot.attached))
+    robot = Robot(dtype=torch.float64, attached=scene.robot.attached, spheres=spheres)
     guides = PRESETS["7g"]
     q = scattered_trajectories(scene, len(guides), 12, noise, torch.float64)
+    checker = SphereChecker(scene, robot, ends=(q[0, 0, 0].numpy(), np.asarray(scene.start)))
     ref_terms, ref_colliding, ref_grad = _reference(checker, guides, q)
     terms, colliding, grad = guide_costs_and_gradient(checker, guides, q)
     assert ref_terms["collision"].gt(0).float().mean() > 0.3  # the scene is touched, not just cleared
@@ -130,7 +134,7 @@ from utils import kernel_scene, scattered_trajectories
 from gpd_viz.kernel import guide
 from gpd_viz.collision import SphereChecker
 from gpd_viz.costs import PRESETS, guide_costs_and_gradient
-from gpd_viz.robot import Robot
+from gpd_viz.robot import FINE_SPHERES_FILE, SPHERES_FILE, Robot
 scene = kernel_scene("dresser.json")
 checker = SphereChecker(scene, Robot())
 q = scattered_trajectories(scene, 7, 5, 0.3, torch.float32, seed=2)
@@ -166,6 +170,9 @@ def one_joint_robot(**changes) -> KernelRobot:
         sphere_frame=[1],
         sphere_center=[[0.5, 0.0, 0.0]],
         sphere_radius=[0.1],
+        sphere_cluster=[0],
+        obstacle_spheres=1,
+        self_first=0,
     )
     return KernelRobot(**{**fields, **changes})
 
@@ -216,7 +223,7 @@ def test_kernel_costs_a_robot_it_is_given():
         guide.run(
             one_joint_robot(), ball_checker(), guides, torch.zeros(1, 1, 8, 7, dtype=torch.float64), pin, SETTINGS
         )
-    with pytest.raises(ValueError, match="built for 2 spheres, the robot has 1"):
+    with pytest.raises(ValueError, match="built for 2 obstacle spheres, the robot has 1"):
         guide.run(
             one_joint_robot(),
             ball_checker(end_overlap=np.zeros((2, 2, 1))),
@@ -225,6 +232,9 @@ def test_kernel_costs_a_robot_it_is_given():
             pin,
             SETTINGS,
         )
+    pairs = dict(pair_i=[0], pair_j=[1], link_pair_a=[0], link_pair_b=[0], link_pair_start=[0], link_pair_count=[1])
+    with pytest.raises(ValueError, match="self pairs name spheres beyond the robot's 1"):
+        guide.run(one_joint_robot(), ball_checker(**pairs), guides, angle.reshape(1, 1, 8, 1), pin, SETTINGS)
 
 
 @pytest.mark.parametrize(
@@ -242,6 +252,15 @@ def test_kernel_costs_a_robot_it_is_given():
         (dict(sphere_frame=[2]), r"KernelRobot.sphere_frame: needs at least one sphere, each on a frame 0..1"),
         (dict(sphere_radius=[np.nan]), r"KernelRobot.sphere_radius: has a non-finite value"),
         (dict(sphere_radius=[0.0]), r"KernelRobot.sphere_radius: radii must be positive"),
+        (dict(obstacle_spheres=0), r"KernelRobot.obstacle_spheres: must be within 1..1, got 0"),
+        (
+            dict(sphere_frame=[1, 0], sphere_center=[[0.5, 0, 0]] * 2, sphere_radius=[0.1] * 2, sphere_cluster=[0, 0]),
+            r"KernelRobot.sphere_cluster: cluster 0 spans more than one frame",
+        ),
+        (
+            dict(sphere_frame=[1, 1], sphere_center=[[0.5, 0, 0]] * 2, sphere_radius=[0.1] * 2, sphere_cluster=[1, 0]),
+            r"KernelRobot.sphere_cluster: the obstacle spheres' labels must be below the others'",
+        ),
     ],
 )
 def test_bad_robot_descriptions_name_the_field(changes, message):
@@ -254,7 +273,7 @@ def test_bad_robot_descriptions_name_the_field(changes, message):
     [
         (dict(obstacle_kind=[7]), r"KernelChecker.obstacle_kind: must be BOX, CYLINDER or SPHERE"),
         (dict(obstacle_size=[[0.1, 0.0]]), r"KernelChecker.obstacle_size: expected shape \(O, 3\)"),
-        (dict(pair_i=[3], pair_j=[0]), r"KernelChecker.pair_i: sphere indices must be within 0..0"),
+        (dict(pair_i=[-1], pair_j=[0]), r"KernelChecker.pair_i: sphere indices must not be negative"),
         (
             dict(link_pair_a=[0], link_pair_b=[0], link_pair_start=[0], link_pair_count=[1]),
             r"KernelChecker.link_pair_start: the runs must cover the pairs in order",

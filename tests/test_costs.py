@@ -7,7 +7,7 @@ from gpd_viz import bernstein
 from gpd_viz.collision import PIN_FADE, PIN_SLACK, SphereChecker
 from gpd_viz.costs import PRESETS, SELF_STRIDE, Guide, guide_costs, guide_costs_and_collisions
 from gpd_viz.geometry import signed_distance
-from gpd_viz.robot import READY, Robot
+from gpd_viz.robot import FINE_SPHERES_FILE, READY, SPHERES_FILE, Robot
 from gpd_viz.scene import Box, JointGoal, Scene, load_scene
 
 
@@ -26,11 +26,11 @@ def test_swept_volume_sees_tunnelling_that_waypoints_miss():
     assert cost[0, 0] == 0 and cost[1, 0] > 0
 
 
-def _dresser_samples(seed: int, samples: int, noise: float):
+def _dresser_samples(seed: int, samples: int, noise: float, spheres=None):
     """Float64 sphere checker of the dresser scene, and (7, samples, 7, 8) control points scattered about
     the straight start-goal line (leaf tensor with grad), with the generator that made them."""
     scene = load_scene(SCENES / "dresser.json")
-    checker = SphereChecker(scene, Robot(dtype=torch.float64))
+    checker = SphereChecker(scene, Robot(dtype=torch.float64, spheres=spheres))
     g = torch.Generator().manual_seed(seed)
     start, goal = torch.tensor(scene.start, dtype=torch.float64), torch.tensor(scene.goal.joints, dtype=torch.float64)
     line = start[:, None] + (goal - start)[:, None] * torch.linspace(0, 1, 8, dtype=torch.float64)
@@ -72,8 +72,7 @@ def test_limits_and_self_terms_and_bad_shapes():
 
 def _dense_costs(checker, guides, q):
     """The costs without any broad phase: every sphere, pair and obstacle."""
-    robot = checker.robot
-    centers, radii = robot.spheres(q), robot.sphere_radii
+    centers, radii = checker.obstacle_centers(q), checker.radii
     out = []
     for k, guide in enumerate(guides):
         c = centers[k]
@@ -88,9 +87,10 @@ def _dense_costs(checker, guides, q):
     return torch.stack(out)
 
 
-def test_broad_phases_change_no_cost_nor_gradient():
+@pytest.mark.parametrize("spheres", [SPHERES_FILE, FINE_SPHERES_FILE], ids=["coarse", "1cm"])
+def test_broad_phases_change_no_cost_nor_gradient(spheres):
     """The broad phases skip only terms that are exactly 0: costs and gradients equal the dense ones."""
-    checker, alpha, _ = _dresser_samples(seed=1, samples=16, noise=0.5)
+    checker, alpha, _ = _dresser_samples(seed=1, samples=16, noise=0.5, spheres=spheres)
     guides = PRESETS["7g"]
     q = (alpha @ bernstein.basis(dtype=torch.float64)).transpose(-1, -2)
     terms, colliding = guide_costs_and_collisions(checker, guides, q)

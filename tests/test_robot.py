@@ -6,8 +6,8 @@ import torch
 
 from gpd_viz._silence import import_pybullet, silenced
 from gpd_viz.geometry import matrix_to_quaternion_xyzw
-from gpd_viz.robot import SPHERES_FILE, Robot, panda_urdf_path
-from gpd_viz.sphere_fit import collision_hulls
+from gpd_viz.robot import FINE_SPHERES_FILE, SPHERES_FILE, Robot, panda_urdf_path
+from gpd_viz.sphere_fit import EXCESS, collision_hulls, excess_of
 
 
 def random_q(robot, n, seed=0):
@@ -86,21 +86,36 @@ def test_sphere_gradients_match_finite_differences():
     assert torch.autograd.gradcheck(lambda x: (robot.spheres(x) * weights).sum(), (q,))
 
 
-def test_spheres_cover_the_collision_hulls():
-    """Every point of each link's collision hull (as pybullet collides it) lies inside a sphere of that link."""
+@pytest.mark.parametrize("path", [SPHERES_FILE, FINE_SPHERES_FILE], ids=["coarse", "1cm"])
+def test_spheres_cover_the_collision_hulls(path):
+    """Every point of each link's collision hull (as pybullet collides it) lies inside a sphere of that link,
+    in both sets of both shipped models; the 1 cm model's obstacle spheres reach at most 1 cm past the hull."""
     import trimesh
 
-    robot = Robot(dtype=torch.float64)
+    robot = Robot(dtype=torch.float64, spheres=path)
     hulls = collision_hulls(panda_urdf_path())
-    spheres = json.loads(SPHERES_FILE.read_text())["links"]
-    assert set(spheres) == set(hulls)
-    for link, hull in hulls.items():
-        points = np.concatenate([hull.vertices, trimesh.sample.sample_surface(hull, 5000, seed=123)[0]])
-        centers = np.array([s["center"] for s in spheres[link]])
-        radii = np.array([s["radius"] for s in spheres[link]])
-        outside = (np.linalg.norm(points[:, None] - centers[None], axis=-1) - radii[None]).min(axis=1)
-        assert outside.max() <= 1e-4, f"{link}: a hull point is {outside.max() * 1000:.2f} mm outside"
-    assert len(robot.sphere_radii) == sum(len(v) for v in spheres.values())
+    data = json.loads(path.read_text())
+    for key in ("obstacle_spheres", "self_spheres"):
+        spheres = data[key]
+        assert set(spheres) == set(hulls)
+        for link, hull in hulls.items():
+            points = np.concatenate([hull.vertices, trimesh.sample.sample_surface(hull, 5000, seed=123)[0]])
+            centers = np.array([s["center"] for s in spheres[link]])
+            radii = np.array([s["radius"] for s in spheres[link]])
+            outside = (np.linalg.norm(points[:, None] - centers[None], axis=-1) - radii[None]).min(axis=1)
+            assert outside.max() <= 1e-4, f"{key}, {link}: a hull point is {outside.max() * 1000:.2f} mm outside"
+            if key == "obstacle_spheres" and path == FINE_SPHERES_FILE:
+                excess = excess_of(hull, list(zip(centers, radii)))
+                assert excess <= EXCESS + 1e-4, f"{link}: obstacle spheres reach {excess * 1000:.1f} mm past the hull"
+    moving = {k: v for k, v in data["obstacle_spheres"].items() if k != "panda_link0"}  # the base never moves
+    assert robot.obstacle_spheres == sum(len(v) for v in moving.values())
+    coarse = sum(len(v) for v in data["self_spheres"].values())
+    shared = data["self_spheres"] == {
+        k: [{"center": s["center"], "radius": s["radius"]} for s in v] for k, v in data["obstacle_spheres"].items()
+    }
+    assert shared == (path == SPHERES_FILE)  # one set: the self pairs use the obstacle spheres (and the base's)
+    assert len(robot.sphere_radii) == (coarse if shared else robot.obstacle_spheres + coarse)
+    assert "panda_link0" not in {robot.link_names[k] for k in robot.sphere_link[: robot.obstacle_spheres].tolist()}
 
 
 def test_the_kernel_description_is_the_robots():

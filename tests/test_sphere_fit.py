@@ -1,27 +1,95 @@
-"""The collision-sphere fit (``python -m gpd_viz.sphere_fit``) remakes the shipped sphere model."""
+"""The collision-sphere fit (``python -m gpd_viz.sphere_fit``): it remakes the shipped sphere model, holds
+its bounds on any URDF's meshes, and names what is wrong with a URDF it cannot fit."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
+import pybullet_data
 import pytest
+import trimesh
 
-from gpd_viz.robot import SPHERES_FILE, panda_urdf_path
-from gpd_viz.sphere_fit import fit_spheres
+from gpd_viz.robot import FINE_SPHERES_FILE, SPHERES_FILE, panda_urdf_path
+from gpd_viz.sphere_fit import (
+    EXCESS,
+    clusters,
+    collision_hulls,
+    excess_of,
+    fit_obstacle_spheres,
+    fit_robot,
+    fit_self_spheres,
+    format_report,
+    report,
+)
+
+DATA = Path(pybullet_data.getDataPath())
 
 
 @pytest.mark.slow
 def test_the_fit_remakes_the_shipped_spheres_of_a_link():
     """The fingers' spheres, fitted again from the URDF's collision mesh, are the shipped ones (to their 5 digits)."""
-    shipped = json.loads(SPHERES_FILE.read_text())["links"]
-    fitted = fit_spheres(panda_urdf_path(), {"panda_leftfinger": len(shipped["panda_leftfinger"])})
-    assert list(fitted) == ["panda_leftfinger"]
-    for (centre, radius), sphere in zip(fitted["panda_leftfinger"], shipped["panda_leftfinger"], strict=True):
-        np.testing.assert_allclose(centre, sphere["center"], atol=5e-6)
-        assert radius == pytest.approx(sphere["radius"], abs=5e-6)
+    coarse, fine = json.loads(SPHERES_FILE.read_text()), json.loads(FINE_SPHERES_FILE.read_text())
+    hull = collision_hulls(panda_urdf_path())["panda_leftfinger"]
+    for want, fitted in [
+        (coarse["self_spheres"]["panda_leftfinger"], fit_self_spheres(hull, 2)),
+        (coarse["obstacle_spheres"]["panda_leftfinger"], fit_self_spheres(hull, 2)),
+        (fine["obstacle_spheres"]["panda_leftfinger"], fit_obstacle_spheres(hull)),
+    ]:
+        for (centre, radius), sphere in zip(fitted, want, strict=True):
+            np.testing.assert_allclose(centre, sphere["center"], atol=5e-6)
+            assert radius == pytest.approx(sphere["radius"], abs=5e-6)
 
 
-def test_a_link_without_a_collision_mesh_is_named():
+@pytest.mark.parametrize(
+    "urdf, link", [("kuka_iiwa/model.urdf", "lbr_iiwa_link_7"), ("xarm/xarm6_robot.urdf", "link6")]
+)
+def test_obstacle_spheres_of_other_robots_cover_their_hulls_within_the_bound(urdf, link):
+    """On another robot's mesh: every fresh hull point inside a sphere, no sphere point beyond 1 cm of the hull."""
+    hull = collision_hulls(DATA / urdf)[link]
+    balls = fit_obstacle_spheres(hull)
+    points = np.concatenate([hull.vertices, trimesh.sample.sample_surface(hull, 5000, seed=7)[0]])
+    c, r = np.stack([b[0] for b in balls]), np.array([b[1] for b in balls])
+    assert (np.linalg.norm(points[:, None] - c[None], axis=-1) - r).min(1).max() <= 1e-4
+    assert excess_of(hull, balls) <= EXCESS + 1e-4
+    labels = clusters(balls)
+    assert len(labels) == len(balls) and sorted(set(labels)) == list(range(max(labels) + 1))
+
+
+def test_the_report_names_every_link_and_its_counts(tmp_path):
+    """A two-link URDF of boxes' meshes: one line per link, sphere counts as fitted."""
+    mesh = tmp_path / "cube.obj"
+    trimesh.creation.box((0.1, 0.1, 0.2)).export(mesh)
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(
+        '<robot name="two"><link name="a"><collision><geometry><mesh filename="cube.obj"/></geometry></collision>'
+        '</link><link name="b"><collision><origin xyz="0 0 0.3"/><geometry><mesh filename="cube.obj" '
+        'scale="0.5 0.5 0.5"/></geometry></collision></link></robot>'
+    )
+    sets = fit_robot(urdf)
+    rows = report(urdf, sets)
+    assert [r.link for r in rows] == ["a", "b"]
+    assert all(r.obstacle_excess <= EXCESS + 1e-4 for r in rows)
+    assert rows[0].obstacle_spheres == len(sets["obstacle"]["a"]) and rows[1].self_spheres == len(sets["self"]["b"])
+    text = format_report(rows)
+    assert text.splitlines()[1].split()[0] == "a" and text.splitlines()[-1].startswith("total")
+
+
+def test_bad_urdfs_are_named(tmp_path):
     with pytest.raises(ValueError, match="no link 'panda_link99' with a collision mesh"):
-        fit_spheres(panda_urdf_path(), {"panda_link99": 2})
+        fit_robot(panda_urdf_path(), self_counts={"panda_link99": 2})
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot><link")
+    with pytest.raises(ValueError, match="broken.urdf: cannot read the URDF"):
+        collision_hulls(broken)
+    bare = tmp_path / "bare.urdf"
+    bare.write_text('<robot name="bare"><link name="a"/></robot>')
+    with pytest.raises(ValueError, match="bare.urdf: no link has a collision mesh"):
+        collision_hulls(bare)
+    missing = tmp_path / "missing.urdf"
+    missing.write_text(
+        '<robot><link name="a"><collision><geometry><mesh filename="nope.obj"/></geometry></collision></link></robot>'
+    )
+    with pytest.raises(ValueError, match="link 'a': cannot load collision mesh .*nope.obj"):
+        collision_hulls(missing)

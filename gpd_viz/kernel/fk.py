@@ -70,11 +70,11 @@ def forward(q, robot, cos, sin, tmp, frame_r, frame_p):
 
 
 @numba.njit(cache=True, inline="always")
-def sphere_centers(robot, frame_r, frame_p, centers):
-    """World centres (S, 3, H) of the collision spheres from the frames of :func:`forward`. Twin:
-    :meth:`gpd_viz.robot.Robot.spheres`."""
+def sphere_centers(robot, frame_r, frame_p, centers, first, last):
+    """World centres (S, 3, H) of collision spheres first..last - 1 at every waypoint, from the frames of
+    :func:`forward`. Twin: :meth:`gpd_viz.robot.Robot.spheres`."""
     local = robot.sphere_center
-    for s in range(local.shape[0]):
+    for s in range(first, last):
         f = robot.sphere_frame[s]
         for i in range(3):
             for h in range(centers.shape[2]):

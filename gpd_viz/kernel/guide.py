@@ -33,6 +33,7 @@ from . import fk, sdf
 from .model import KernelChecker, KernelRobot
 
 INTERSECTION, SWEPT = 0, 1
+LEAD_NEAR = 0.1  # m: a group's anchor distances are computed exactly where its lead's bound is this near
 _KIND_CODES = {"intersection": INTERSECTION, "swept": SWEPT}  # by costs.GuideKind value (costs imports this module)
 
 
@@ -61,7 +62,8 @@ class _Work(NamedTuple):
 
     frame_r: np.ndarray  # (F, 3, 3, H) world rotations
     frame_p: np.ndarray  # (F, 3, H) world positions
-    centers: np.ndarray  # (S, 3, H) sphere centres
+    centers: np.ndarray  # (S, 3, H) sphere centres: anchors and self spheres always, others when near (ready)
+    ready: np.ndarray  # (Ao,) whether an obstacle group's centres are computed
     anchor_d: np.ndarray  # (A, O, H) each anchor's obstacle distances
     anchor_mid: np.ndarray  # (A, O, H - 1) the same at the segments' midpoints (swept guides)
     mid: np.ndarray  # (3, H - 1)
@@ -121,8 +123,12 @@ def run(
             f"got {tuple(q.shape)} and {tuple(pin.shape)}"
         )
     spheres = checker.end_overlap.shape[1]
-    if spheres != robot.sphere_radius.shape[0]:
-        raise ValueError(f"the checker was built for {spheres} spheres, the robot has {robot.sphere_radius.shape[0]}")
+    if spheres != robot.obstacle_spheres:
+        raise ValueError(
+            f"the checker was built for {spheres} obstacle spheres, the robot has {robot.obstacle_spheres}"
+        )
+    if checker.pair_i.size and max(checker.pair_i.max(), checker.pair_j.max()) >= robot.sphere_radius.shape[0]:
+        raise ValueError(f"the checker's self pairs name spheres beyond the robot's {robot.sphere_radius.shape[0]}")
     qq = np.ascontiguousarray(q.detach().reshape(g * n, h, joints).numpy().astype(np.float64))
     costs = np.zeros((g * n, 3))
     colliding = np.zeros(g * n, dtype=np.bool_)
@@ -179,7 +185,8 @@ def _trajectories(first, last, q, n, pin, guides, settings, robot, checker, cost
     work = _Work(
         np.empty((f_count, 3, 3, h_count)),
         np.empty((f_count, 3, h_count)),
-        np.empty((s_count, 3, h_count)),
+        np.zeros((s_count, 3, h_count)),  # finite where never computed: a zero gradient times it stays zero
+        np.zeros(robot.obstacle_groups, dtype=np.bool_),
         np.empty((a_count, o_count, h_count)),
         np.empty((a_count, o_count, h_count - 1)),
         np.empty((3, h_count - 1)),
@@ -197,7 +204,7 @@ def _trajectories(first, last, q, n, pin, guides, settings, robot, checker, cost
         path, guide = q[m], m // n
         clearance, swept = guides.clearance[guide], guides.kind[guide] == SWEPT
         fk.forward(path, robot, work.cos, work.sin, work.tmp, work.frame_r, work.frame_p)
-        fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers)
+        _centers(robot, work)
         _anchor_distances(robot, checker, work, swept, settings.broad_slack)
         collision, hit = _waypoint_terms(robot, checker, work, pin, settings, clearance, swept)
         if swept:
@@ -215,27 +222,80 @@ def _trajectories(first, last, q, n, pin, guides, settings, robot, checker, cost
 
 
 @numba.njit(cache=True, inline="always")
+def _centers(robot, work):
+    """The centres every trajectory needs: each group's anchor and the self spheres (self_first..) at every
+    waypoint. An
+    obstacle group's other spheres are computed once the broad phase finds it near (:func:`_group_centers`):
+    many groups are far from every obstacle all along a path."""
+    for a in range(robot.obstacle_groups):
+        if robot.anchors[a] < robot.self_first:  # the rest come with the self spheres
+            fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers, robot.anchors[a], robot.anchors[a] + 1)
+    last = robot.sphere_frame.shape[0]
+    fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers, robot.self_first, last)
+    work.ready[:] = robot.self_first == 0  # with one set every centre is computed already
+
+
+@numba.njit(cache=True, inline="always")
+def _group_centers(robot, work, a):
+    """The centres of obstacle group a's spheres at every waypoint, once per trajectory: all waypoints in one
+    loop cost little more than one."""
+    if not work.ready[a]:
+        for e in range(robot.group_start[a], robot.group_start[a + 1]):
+            s = robot.group_spheres[e]
+            if s != robot.anchors[a]:
+                fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers, s, s + 1)
+        work.ready[a] = True
+
+
+@numba.njit(cache=True, inline="always")
 def _anchor_distances(robot, checker, work, swept, slack):
     """The broad phase's distances: each anchor's to every obstacle at every waypoint (work.anchor_d), their
     minimum less the anchor's bound (work.nearest) and, for swept guides, each anchor's at the segments'
-    midpoints (work.anchor_mid). Twin: :meth:`gpd_viz.collision.SphereChecker.distance_bound`."""
+    midpoints (work.anchor_mid). Twin: :meth:`gpd_viz.collision.SphereChecker.distance_bound`.
+
+    Exact for each frame's lead group; for the others a lower bound, the lead's distance less the anchors'
+    offset (distances are 1-Lipschitz), replaced by the exact distance where it comes within ``LEAD_NEAR`` of
+    the group. Every later test reads these as lower bounds, so the terms are the same either way."""
     kinds, centers, rotations, sizes = _obstacles(checker)
     h_count, mid = work.centers.shape[2], work.mid
-    for a in range(robot.anchors.shape[0]):
+    for a in range(robot.obstacle_groups):  # leads first: every other group reads its lead's
+        if robot.group_lead[a] != a:
+            continue
         anchor = work.centers[robot.anchors[a]]
-        work.nearest[a, :] = np.inf
         for o in range(kinds.shape[0]):
             sdf.distances(o, kinds, centers, rotations, sizes, anchor[0], anchor[1], anchor[2], work.anchor_d[a, o])
-            for h in range(h_count):
-                work.nearest[a, h] = min(work.nearest[a, h], work.anchor_d[a, o, h])
-        for h in range(h_count):
-            work.nearest[a, h] -= robot.anchor_bound[a] + slack
         if swept:
             for i in range(3):
                 for h in range(h_count - 1):
                     mid[i, h] = (anchor[i, h] + anchor[i, h + 1]) / 2
             for o in range(kinds.shape[0]):
                 sdf.distances(o, kinds, centers, rotations, sizes, mid[0], mid[1], mid[2], work.anchor_mid[a, o])
+    for a in range(robot.obstacle_groups):
+        lead, offset, reach = robot.group_lead[a], robot.group_offset[a], robot.anchor_bound[a] + slack + LEAD_NEAR
+        if lead != a:
+            s = robot.anchors[a]
+            for o in range(kinds.shape[0]):
+                for h in range(h_count):
+                    d = work.anchor_d[lead, o, h] - offset
+                    if d < reach:
+                        x, y, z = work.centers[s, 0, h], work.centers[s, 1, h], work.centers[s, 2, h]
+                        d = sdf.signed_distance(o, kinds, centers, rotations, sizes, x, y, z, False)[0]
+                    work.anchor_d[a, o, h] = d
+                if swept:
+                    for h in range(h_count - 1):
+                        d = work.anchor_mid[lead, o, h] - offset  # midpoints of rigidly joined points: as far apart
+                        if d < reach:
+                            x = (work.centers[s, 0, h] + work.centers[s, 0, h + 1]) / 2
+                            y = (work.centers[s, 1, h] + work.centers[s, 1, h + 1]) / 2
+                            z = (work.centers[s, 2, h] + work.centers[s, 2, h + 1]) / 2
+                            d = sdf.signed_distance(o, kinds, centers, rotations, sizes, x, y, z, False)[0]
+                        work.anchor_mid[a, o, h] = d
+        work.nearest[a, :] = np.inf
+        for o in range(kinds.shape[0]):
+            for h in range(h_count):
+                work.nearest[a, h] = min(work.nearest[a, h], work.anchor_d[a, o, h])
+        for h in range(h_count):
+            work.nearest[a, h] -= robot.anchor_bound[a] + slack
 
 
 @numba.njit(cache=True, inline="always")
@@ -268,7 +328,7 @@ def _waypoint_terms(robot, checker, work, pin, settings, clearance, swept):
     near = margin if swept else max(margin, clearance)  # below this a sphere-obstacle pair counts
     collision, hit, close = 0.0, False, work.close
     for h in range(work.centers.shape[2]):
-        for a in range(robot.anchors.shape[0]):
+        for a in range(robot.obstacle_groups):
             if work.nearest[a, h] >= near or (hit and swept):
                 continue
             count = 0  # the obstacles near the group
@@ -276,6 +336,9 @@ def _waypoint_terms(robot, checker, work, pin, settings, clearance, swept):
                 if work.anchor_d[a, o, h] - robot.anchor_bound[a] - slack < near:
                     close[count] = o
                     count += 1
+            if count == 0:
+                continue
+            _group_centers(robot, work, a)
             for e in range(robot.group_start[a], robot.group_start[a + 1]):
                 s = robot.group_spheres[e]
                 r, reach = robot.sphere_radius[s], robot.sphere_reach[s] + slack
@@ -331,10 +394,11 @@ def _swept_terms(robot, checker, work, pin, settings, clearance):
     slack, centers, g_c = settings.broad_slack, work.centers, work.g_c
     collision = 0.0
     for h in range(centers.shape[2] - 1):
-        for a in range(robot.anchors.shape[0]):
+        for a in range(robot.obstacle_groups):
             count = _swept_close(robot, checker, work, h, a, clearance, slack)
             if count == 0:
                 continue
+            _group_centers(robot, work, a)
             for e in range(robot.group_start[a], robot.group_start[a + 1]):
                 s = robot.group_spheres[e]
                 r, reach = robot.sphere_radius[s], robot.sphere_reach[s] + slack

@@ -67,20 +67,38 @@ def _fold_axes(origin_rotation: np.ndarray, axis: np.ndarray, joint: np.ndarray)
     return rotation, basis_t
 
 
-def _anchor_spheres(frame: np.ndarray, center: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, ...]:
-    """One anchor sphere per frame with spheres, for broad phases: the one whose ball holding its frame's
-    spheres is smallest.
+def _anchor_spheres(cluster: np.ndarray, center: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, ...]:
+    """One anchor sphere per cluster, for broad phases: the one whose ball holding its cluster's spheres is
+    smallest.
 
-    A frame is rigid, so each sphere's centre stays ``reach_s = |c_s - c_anchor|`` from its anchor's in every
-    configuration, and for any 1-Lipschitz distance field sd(x_s) >= sd(x_anchor) - reach_s.
-    Returns anchors (A,), each sphere's group (S,) in 0..A-1, and reach (S,).
+    A cluster is rigid (its spheres share a frame), so each sphere's centre stays
+    ``reach_s = |c_s - c_anchor|`` from its anchor's in every configuration, and for any 1-Lipschitz
+    distance field sd(x_s) >= sd(x_anchor) - reach_s.
+    Returns anchors (A,), each sphere's group (S,) in 0..A-1 (clusters in ascending label order), and reach (S,).
     """
     offsets = np.linalg.norm(center[:, None] - center[None], axis=-1)  # (S, S)
-    worst = np.where(frame[:, None] == frame[None], offsets + radius, 0.0).max(1)  # as anchor: the farthest surface
-    links = np.unique(frame)
-    anchors = np.array([np.argmin(np.where(frame == k, worst, np.inf)) for k in links], dtype=np.int64)
-    group = np.searchsorted(links, frame)
-    return anchors, group, offsets[np.arange(len(frame)), anchors[group]]
+    worst = np.where(cluster[:, None] == cluster[None], offsets + radius, 0.0).max(1)  # as anchor: farthest surface
+    labels = np.unique(cluster)
+    anchors = np.array([np.argmin(np.where(cluster == k, worst, np.inf)) for k in labels], dtype=np.int64)
+    group = np.searchsorted(labels, cluster)
+    return anchors, group, offsets[np.arange(len(cluster)), anchors[group]]
+
+
+def _group_leads(
+    frame: np.ndarray, center: np.ndarray, radius: np.ndarray, anchors: np.ndarray, group: np.ndarray, obstacle: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per group, the lead group of its frame among the obstacle groups (the one whose anchor's ball holding
+    all the frame's obstacle spheres is smallest) and the distance between the two anchors."""
+    lead = np.arange(len(anchors), dtype=np.int64)
+    offset = np.zeros(len(anchors))
+    for f in np.unique(frame[:obstacle]):
+        members = np.flatnonzero(frame[:obstacle] == f)
+        groups = np.unique(group[members])
+        worst = [(np.linalg.norm(center[members] - center[anchors[g]], axis=1) + radius[members]).max() for g in groups]
+        best = groups[int(np.argmin(worst))]
+        lead[groups] = best
+        offset[groups] = np.linalg.norm(center[anchors[groups]] - center[anchors[best]], axis=1)
+    return lead, offset
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,17 +120,29 @@ class KernelRobot:
     sphere_frame: np.ndarray  # (S,) the frame each collision sphere is fixed to
     sphere_center: np.ndarray  # (S, 3) metres, in that frame
     sphere_radius: np.ndarray  # (S,)
+    # Broad-phase groups: spheres with one label share a frame. The first ``obstacle_spheres`` spheres meet
+    # obstacles; spheres ``self_first``.. form the self-collision pairs (0 when both use one set, else a coarse
+    # set after the obstacle spheres). The obstacle spheres' labels are below the others', so their groups
+    # come first.
+    sphere_cluster: np.ndarray  # (S,)
+    obstacle_spheres: int
+    self_first: int
     # Derived on construction. Forward kinematics: world = parent @ rotation @ Rz(q) @ basis_t (see _fold_axes).
     rotation: np.ndarray = field(init=False)  # (F, 3, 3)
     basis_t: np.ndarray = field(init=False)  # (F, 3, 3)
     # Broad phases bound each frame's spheres by one anchor sphere (see _anchor_spheres).
-    anchors: np.ndarray = field(init=False)  # (A,) sphere indices, one per frame with spheres
+    anchors: np.ndarray = field(init=False)  # (A,) sphere indices, one per cluster
     sphere_group: np.ndarray = field(init=False)  # (S,) each sphere's anchor group 0..A-1
     sphere_reach: np.ndarray = field(init=False)  # (S,) distance from each sphere's centre to its anchor's
     anchor_bound: np.ndarray = field(init=False)  # (A,) radius of a ball around the anchor holding the group
     anchor_reach: np.ndarray = field(init=False)  # (A,) the group's largest sphere_reach
     group_start: np.ndarray = field(init=False)  # (A + 1,) group a is group_spheres[group_start[a]:group_start[a + 1]]
     group_spheres: np.ndarray = field(init=False)  # (S,)
+    obstacle_groups: int = field(init=False)  # groups 0..obstacle_groups - 1 hold the obstacle spheres
+    # A second broad-phase level: per frame, one obstacle group leads; the others' anchor distances are bounded
+    # by the lead's less their anchors' fixed offset, and computed exactly only where that bound is near.
+    group_lead: np.ndarray = field(init=False)  # (A,) the lead group of each group's frame (itself for leads)
+    group_offset: np.ndarray = field(init=False)  # (A,) metres from the group's anchor to its lead's
 
     def __post_init__(self) -> None:
         i, f = np.int64, np.float64
@@ -129,6 +159,7 @@ class KernelRobot:
                 "sphere_frame": (i, "S"),
                 "sphere_center": (f, "S 3"),
                 "sphere_radius": (f, "S"),
+                "sphere_cluster": (i, "S"),
             },
         )
         frames, joints = sizes["F"], sizes["J"]
@@ -153,8 +184,20 @@ class KernelRobot:
             raise ValueError(f"KernelRobot.sphere_frame: needs at least one sphere, each on a frame 0..{frames - 1}")
         if (self.sphere_radius <= 0).any():
             raise ValueError("KernelRobot.sphere_radius: radii must be positive")
+        obstacle = int(self.obstacle_spheres)
+        if not 0 < obstacle <= sizes["S"]:
+            raise ValueError(f"KernelRobot.obstacle_spheres: must be within 1..{sizes['S']}, got {obstacle}")
+        if not 0 <= int(self.self_first) <= obstacle:
+            raise ValueError(f"KernelRobot.self_first: must be within 0..{obstacle}, got {self.self_first}")
+        object.__setattr__(self, "self_first", int(self.self_first))
+        cluster = self.sphere_cluster
+        for label in np.unique(cluster):
+            if len(np.unique(self.sphere_frame[cluster == label])) > 1:
+                raise ValueError(f"KernelRobot.sphere_cluster: cluster {label} spans more than one frame")
+        if obstacle < sizes["S"] and cluster[:obstacle].max() >= cluster[obstacle:].min():
+            raise ValueError("KernelRobot.sphere_cluster: the obstacle spheres' labels must be below the others'")
         rotation, basis_t = _fold_axes(self.origin_rotation, self.axis, self.joint)
-        anchors, group, reach = _anchor_spheres(self.sphere_frame, self.sphere_center, self.sphere_radius)
+        anchors, group, reach = _anchor_spheres(cluster, self.sphere_center, self.sphere_radius)
         bound, longest = np.zeros(len(anchors)), np.zeros(len(anchors))
         np.maximum.at(bound, group, reach + self.sphere_radius)
         np.maximum.at(longest, group, reach)
@@ -169,6 +212,11 @@ class KernelRobot:
             "group_start": np.concatenate([[0], np.bincount(group, minlength=len(anchors)).cumsum()]).astype(np.int64),
             "group_spheres": np.argsort(group, kind="stable").astype(np.int64),
         }
+        object.__setattr__(self, "obstacle_spheres", obstacle)
+        object.__setattr__(self, "obstacle_groups", int(group[:obstacle].max()) + 1)
+        lead, offset = _group_leads(self.sphere_frame, self.sphere_center, self.sphere_radius, anchors, group, obstacle)
+        object.__setattr__(self, "group_lead", lead)
+        object.__setattr__(self, "group_offset", offset)
         for name, value in derived.items():
             object.__setattr__(self, name, np.ascontiguousarray(value))
 
@@ -197,7 +245,7 @@ class KernelChecker:
     link_pair_b: np.ndarray  # (K,)
     link_pair_start: np.ndarray  # (K,) run k is pairs link_pair_start[k] .. + link_pair_count[k] - 1
     link_pair_count: np.ndarray  # (K,)
-    end_overlap: np.ndarray  # (2, S, O) metres of overlap allowed at the start and at the goal
+    end_overlap: np.ndarray  # (2, So, O) metres each obstacle sphere may overlap an obstacle at the start, goal
 
     def __post_init__(self) -> None:
         i, f = np.int64, np.float64
@@ -214,15 +262,14 @@ class KernelChecker:
                 "link_pair_b": (i, "K"),
                 "link_pair_start": (i, "K"),
                 "link_pair_count": (i, "K"),
-                "end_overlap": (f, "2 S O"),
+                "end_overlap": (f, "2 So O"),
             },
         )
         if not np.isin(self.obstacle_kind, (BOX, CYLINDER, SPHERE)).all():
             raise ValueError(f"KernelChecker.obstacle_kind: must be BOX, CYLINDER or SPHERE, got {self.obstacle_kind}")
-        spheres = sizes["S"]
         for name in ("pair_i", "pair_j"):
-            if not ((0 <= getattr(self, name)) & (getattr(self, name) < spheres)).all():
-                raise ValueError(f"KernelChecker.{name}: sphere indices must be within 0..{spheres - 1}")
+            if (getattr(self, name) < 0).any():
+                raise ValueError(f"KernelChecker.{name}: sphere indices must not be negative")
         counts = self.link_pair_count
         if (counts < 0).any() or counts.sum() != sizes["P"] or (self.link_pair_start != counts.cumsum() - counts).any():
             raise ValueError("KernelChecker.link_pair_start: the runs must cover the pairs in order, each once")
