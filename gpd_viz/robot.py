@@ -155,12 +155,11 @@ def _load_spheres(path: Path, names: list[str], fixed: set[str]) -> tuple[_Spher
             base = max(out.cluster, default=-1) + 1
             out.add(names.index(link), centers, radii, [base + k for k in labels])
         sets.append(out)
-    same = sets[0].center == [c for f, c in zip(sets[1].frame, sets[1].center) if names[f] not in fixed]
-    return (
-        sets[0],
-        sets[1],
-        same and sets[0].radius == [r for f, r in zip(sets[1].frame, sets[1].radius) if names[f] not in fixed],
-    )
+    obstacle, self_set = sets
+    moving_self = [
+        (f, c, r) for f, c, r in zip(self_set.frame, self_set.center, self_set.radius) if names[f] not in fixed
+    ]
+    return obstacle, self_set, list(zip(obstacle.frame, obstacle.center, obstacle.radius)) == moving_self
 
 
 def box_spheres(box: Box) -> tuple[list[list[float]], float]:

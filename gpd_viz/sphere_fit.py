@@ -179,15 +179,20 @@ def _outside(points: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.n
 def clusters(balls: list[Ball], size: int = CLUSTER) -> list[int]:
     """A cluster label per sphere: k-means on the centres into about ``size`` spheres each, the broad
     phase's groups (a group is bounded by one ball, so its members should be close together)."""
-    k = max(1, round(len(balls) / size))
-    centers = np.stack([b[0] for b in balls])
-    order = np.argsort(centers @ np.linalg.svd(centers - centers.mean(0), full_matrices=False)[2][0])
-    means = np.stack([centers[chunk].mean(0) for chunk in np.array_split(order, k)])
-    for _ in range(50):
-        label = ((centers[:, None] - means[None]) ** 2).sum(-1).argmin(1)
-        means = np.stack([centers[label == j].mean(0) if (label == j).any() else means[j] for j in range(k)])
+    label, _ = _kmeans(np.stack([b[0] for b in balls]), max(1, round(len(balls) / size)))
     _, label = np.unique(label, return_inverse=True)  # no empty clusters
     return label.tolist()
+
+
+def _kmeans(points: np.ndarray, k: int, iterations: int = 50) -> tuple[np.ndarray, np.ndarray]:
+    """Labels (N,) and means (k, 3) of k-means on points (N, 3), started from k equal runs of the points
+    along their principal axis (deterministic)."""
+    order = np.argsort(points @ np.linalg.svd(points - points.mean(0), full_matrices=False)[2][0])
+    means = np.stack([points[chunk].mean(0) for chunk in np.array_split(order, k)])
+    for _ in range(iterations):
+        label = ((points[:, None] - means[None]) ** 2).sum(-1).argmin(1)
+        means = np.stack([points[label == j].mean(0) if (label == j).any() else means[j] for j in range(k)])
+    return label, means
 
 
 def enclosing_ball(points: np.ndarray, iterations: int = 400) -> Ball:
@@ -203,12 +208,7 @@ def fit_self_spheres(hull: trimesh.Trimesh, k: int, seed: int = 0) -> list[Ball]
     """k spheres covering the hull: k-means on its surface, then alternate between giving each point to the
     sphere that covers it with the most room and shrinking each sphere to the smallest ball around its points."""
     points = np.concatenate([hull.vertices, trimesh.sample.sample_surface(hull, 20000, seed=seed)[0]])
-    axis = np.linalg.svd(points - points.mean(0), full_matrices=False)[2][0]
-    order = np.argsort(points @ axis)
-    centers = np.stack([points[chunk].mean(0) for chunk in np.array_split(order, k)])
-    for _ in range(50):  # k-means
-        label = ((points[:, None] - centers[None]) ** 2).sum(-1).argmin(1)
-        centers = np.stack([points[label == j].mean(0) if (label == j).any() else centers[j] for j in range(k)])
+    label, centers = _kmeans(points, k)
     for _ in range(30):  # shrink
         balls = [enclosing_ball(points[label == j]) if (label == j).any() else (centers[j], 0.0) for j in range(k)]
         c = np.stack([b[0] for b in balls])
