@@ -62,8 +62,7 @@ class _Work(NamedTuple):
 
     frame_r: np.ndarray  # (F, 3, 3, H) world rotations
     frame_p: np.ndarray  # (F, 3, H) world positions
-    centers: np.ndarray  # (S, 3, H) sphere centres: anchors and self spheres always, others when near (ready)
-    ready: np.ndarray  # (Ao,) whether an obstacle group's centres are computed
+    centers: np.ndarray  # (S, 3, H) sphere centres: anchors and self spheres always, others when near
     anchor_d: np.ndarray  # (A, O, H) each anchor's obstacle distances
     anchor_mid: np.ndarray  # (A, O, H - 1) the same at the segments' midpoints (swept guides)
     mid: np.ndarray  # (3, H - 1)
@@ -186,7 +185,6 @@ def _trajectories(first, last, q, n, pin, guides, settings, robot, checker, cost
         np.empty((f_count, 3, 3, h_count)),
         np.empty((f_count, 3, h_count)),
         np.zeros((s_count, 3, h_count)),  # finite where never computed: a zero gradient times it stays zero
-        np.zeros(robot.obstacle_groups, dtype=np.bool_),
         np.empty((a_count, o_count, h_count)),
         np.empty((a_count, o_count, h_count - 1)),
         np.empty((3, h_count - 1)),
@@ -206,6 +204,7 @@ def _trajectories(first, last, q, n, pin, guides, settings, robot, checker, cost
         fk.forward(path, robot, work.cos, work.sin, work.tmp, work.frame_r, work.frame_p)
         _centers(robot, work)
         _anchor_distances(robot, checker, work, swept, settings.broad_slack)
+        _near_centers(robot, checker, work, settings, clearance, swept)
         collision, hit = _waypoint_terms(robot, checker, work, pin, settings, clearance, swept)
         if swept:
             collision += _swept_terms(robot, checker, work, pin, settings, clearance)
@@ -224,27 +223,39 @@ def _trajectories(first, last, q, n, pin, guides, settings, robot, checker, cost
 @numba.njit(cache=True, inline="always")
 def _centers(robot, work):
     """The centres every trajectory needs: each group's anchor and the self spheres (self_first..) at every
-    waypoint. An
-    obstacle group's other spheres are computed once the broad phase finds it near (:func:`_group_centers`):
-    many groups are far from every obstacle all along a path."""
+    waypoint. An obstacle group's other spheres wait for the broad phase (:func:`_near_centers`): many
+    groups are far from every obstacle all along a path."""
     for a in range(robot.obstacle_groups):
         if robot.anchors[a] < robot.self_first:  # the rest come with the self spheres
             fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers, robot.anchors[a], robot.anchors[a] + 1)
     last = robot.sphere_frame.shape[0]
     fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers, robot.self_first, last)
-    work.ready[:] = robot.self_first == 0  # with one set every centre is computed already
 
 
 @numba.njit(cache=True, inline="always")
-def _group_centers(robot, work, a):
-    """The centres of obstacle group a's spheres at every waypoint, once per trajectory: all waypoints in one
-    loop cost little more than one."""
-    if not work.ready[a]:
-        for e in range(robot.group_start[a], robot.group_start[a + 1]):
-            s = robot.group_spheres[e]
-            if s != robot.anchors[a]:
-                fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers, s, s + 1)
-        work.ready[a] = True
+def _near_centers(robot, checker, work, settings, clearance, swept):
+    """The centres of every obstacle group that the terms will look at, at every waypoint: those whose bound
+    comes within reach of an obstacle at a waypoint (:func:`_waypoint_terms`) or along a segment
+    (:func:`_swept_terms`). Decided once here, so that the terms' loops stay free of the check."""
+    if robot.self_first == 0:  # with one set every centre is computed already
+        return
+    near = settings.margin if swept else max(settings.margin, clearance)
+    for a in range(robot.obstacle_groups):
+        needed = False
+        for h in range(work.centers.shape[2]):
+            if work.nearest[a, h] < near:
+                needed = True
+                break
+        if swept and not needed:
+            for h in range(work.centers.shape[2] - 1):
+                if _swept_close(robot, checker, work, h, a, clearance, settings.broad_slack) > 0:
+                    needed = True
+                    break
+        if needed:
+            for e in range(robot.group_start[a], robot.group_start[a + 1]):
+                s = robot.group_spheres[e]
+                if s != robot.anchors[a]:
+                    fk.sphere_centers(robot, work.frame_r, work.frame_p, work.centers, s, s + 1)
 
 
 @numba.njit(cache=True, inline="always")
@@ -338,7 +349,6 @@ def _waypoint_terms(robot, checker, work, pin, settings, clearance, swept):
                     count += 1
             if count == 0:
                 continue
-            _group_centers(robot, work, a)
             for e in range(robot.group_start[a], robot.group_start[a + 1]):
                 s = robot.group_spheres[e]
                 r, reach = robot.sphere_radius[s], robot.sphere_reach[s] + slack
@@ -398,7 +408,6 @@ def _swept_terms(robot, checker, work, pin, settings, clearance):
             count = _swept_close(robot, checker, work, h, a, clearance, slack)
             if count == 0:
                 continue
-            _group_centers(robot, work, a)
             for e in range(robot.group_start[a], robot.group_start[a + 1]):
                 s = robot.group_spheres[e]
                 r, reach = robot.sphere_radius[s], robot.sphere_reach[s] + slack
