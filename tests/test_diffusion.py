@@ -135,6 +135,16 @@ def test_load_training_arrays_both_spaces(tmp_path):
     assert data.scenes == 3 and data.families == ["lines"]
 
 
+def test_a_limit_takes_the_first_trajectories_and_their_scenes(tmp_path):
+    alpha, _ = write_lines(tmp_path / "data", n=10, shards=3)
+    data = load_dataset(tmp_path / "data", "polynomial", limit=5)  # scenes of 4 trajectories each
+    assert np.array_equal(data.x.numpy(), alpha[:5]) and data.scenes == 2
+    with pytest.raises(ValueError, match="holds 10 trajectories, fewer than the 11 asked for"):
+        load_dataset(tmp_path / "data", "polynomial", limit=11)
+    with pytest.raises(ValueError, match="limit must be >= 1"):
+        load_dataset(tmp_path / "data", "polynomial", limit=0)
+
+
 def test_dataset_ignores_a_shard_being_written(tmp_path):
     write_lines(tmp_path / "data", n=8, shards=1)
     (tmp_path / "data" / "shard_00001.tmp.npz").write_bytes(b"half written")

@@ -89,8 +89,10 @@ class TrainingData:
     config: dict  # dataset.json
 
 
-def load_dataset(directory: str | Path, space: str) -> TrainingData:
-    """All shards of a data set folder as one tensor for ``space`` plus what the model card needs."""
+def load_dataset(directory: str | Path, space: str, limit: int | None = None) -> TrainingData:
+    """All shards of a data set folder as one tensor for ``space`` plus what the model card needs; with
+    ``limit``, only the first ``limit`` trajectories (parts in order, then loose shards in order): a fixed
+    subset for a data-size curve, which the shards that a running datagen adds later do not change."""
     from ..data.packing import part_paths, read_part, shard_files, shard_index
     from .denoiser import Space
 
@@ -115,6 +117,8 @@ def load_dataset(directory: str | Path, space: str) -> TrainingData:
     if not found:
         raise FileNotFoundError(f"no shard_*.npz or part_*.npz files in {directory}")
 
+    if limit is not None and limit < 1:
+        raise ValueError(f"limit must be >= 1 trajectories, got {limit}")
     xs, scene_ids = [], []
     for arrays in found:
         # The model wants joints along channels: (N, 7, L).
@@ -123,14 +127,15 @@ def load_dataset(directory: str | Path, space: str) -> TrainingData:
     lengths = sorted({x.shape[-1] for x in xs})
     if len(lengths) > 1:
         raise ValueError(f"{directory}: shards disagree on the {space} length: {lengths}")
-    x = torch.from_numpy(np.ascontiguousarray(np.concatenate(xs), dtype=np.float32))
+    x = torch.from_numpy(np.ascontiguousarray(np.concatenate(xs)[:limit], dtype=np.float32))
+    scene_ids = np.concatenate(scene_ids)[:limit]
     if x.shape[0] == 0:
         raise ValueError(f"{directory}: the shards hold no trajectories")
+    if limit is not None and x.shape[0] < limit:
+        raise ValueError(f"{directory}: holds {x.shape[0]} trajectories, fewer than the {limit} asked for")
     inner = config.get("config")
     families = config.get("families", inner.get("families", []) if isinstance(inner, dict) else [])
-    return TrainingData(
-        x, int(np.unique(np.concatenate(scene_ids)).size), [str(f) for f in families], str(directory), config
-    )
+    return TrainingData(x, int(np.unique(scene_ids).size), [str(f) for f in families], str(directory), config)
 
 
 def load_training_arrays(directory: str | Path, space: str) -> torch.Tensor:

@@ -58,6 +58,7 @@ class TrainConfig:
     - ``device``: ``"auto"`` (CUDA when available), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``.
     - ``seed``: the initial weights and, with the rank and step, every batch; a resume must keep it.
     - ``save_every``: steps between writes of the checkpoint and its state.
+    - ``limit``: train on the first ``limit`` trajectories of the data set only (None: all of them).
     - ``resume``: continue from ``OUT.state`` when it exists (False: start from step 0).
     - ``quiet``: no progress bar.
     """
@@ -70,6 +71,7 @@ class TrainConfig:
     device: str = "auto"
     seed: int = 0
     save_every: int = 1000
+    limit: int | None = None
     resume: bool = True
     quiet: bool = False
 
@@ -113,7 +115,7 @@ def train(
     out_path = Path(out_path)
     if out_path.is_dir():
         raise ValueError(f"out {out_path} is a folder; give a file name such as {out_path / 'prior.pt'}")
-    data = load_dataset(data_dir, config.space)
+    data = load_dataset(data_dir, config.space, training.limit)
     if data.x.shape[1:] != (config.channels, config.length):
         raise ValueError(
             f"{data_dir}: the {config.space} data are (N, {data.x.shape[1]}, {data.x.shape[2]}) "
@@ -350,6 +352,7 @@ def _command(config: ModelConfig, training: TrainConfig, data_path, out_path, wo
         str(training.seed),
         "--save-every",
         str(training.save_every),
+        *(["--limit", str(training.limit)] if training.limit is not None else []),
         "--base",
         str(config.base),
         "--mults",
@@ -390,6 +393,7 @@ def register(commands) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA if available), cpu, cuda or cuda:N")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--save-every", type=int, default=1000, help="steps between checkpoints")
+    p.add_argument("--limit", type=int, help="train on the first N trajectories only (default: all)")
     p.add_argument("--base", type=int, help="UNet width of the first level (default 16)")
     p.add_argument("--mults", help="comma-separated width multipliers per level (default 1,2,4)")
     p.add_argument("--time-dim", type=int, help="timestep embedding size (default 32)")
@@ -429,6 +433,7 @@ def _run(args: argparse.Namespace) -> int:
             device=args.device,
             seed=args.seed,
             save_every=args.save_every,
+            limit=args.limit,
             resume=not args.fresh,
             quiet=args.quiet,
         )
