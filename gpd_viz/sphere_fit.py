@@ -133,6 +133,11 @@ def fit_obstacle_spheres(hull: trimesh.Trimesh, excess: float = EXCESS, seed: in
     chosen: list[int] = []
     for round_ in range(12):
         radii = np.maximum(_depth(hull, candidates), 0.0) + excess - PAD
+        alone = points[_outside(points, candidates, radii) > 0]  # at a small excess no candidate may reach them
+        candidates, radii = (
+            np.concatenate([candidates, alone]),
+            np.concatenate([radii, np.full(len(alone), excess - PAD)]),
+        )
         chosen = _greedy_cover(points, candidates, radii, chosen)
         check = trimesh.sample.sample_surface(hull, 4 * COVER_POINTS, seed=seed + 1 + round_)[0]
         outside = _outside(check, candidates[chosen], radii[chosen])
