@@ -254,7 +254,13 @@ def fit_robot(
     coarse = {name: fit_self_spheres(hull, counts.get(name) or self_count(hull)) for name, hull in hulls.items()}
     if excess is None:
         return {"obstacle": coarse, "self": coarse}
-    return {"obstacle": {name: fit_obstacle_spheres(hull, excess) for name, hull in hulls.items()}, "self": coarse}
+    fine = {}
+    for name, hull in hulls.items():
+        try:
+            fine[name] = fit_obstacle_spheres(hull, excess)
+        except ValueError as e:
+            raise ValueError(f"{urdf}: link {name!r}: {e}") from None
+    return {"obstacle": fine, "self": coarse}
 
 
 def report(urdf: Path, sets: dict[str, dict[str, list[Ball]]]) -> list[LinkReport]:

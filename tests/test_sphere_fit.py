@@ -57,6 +57,18 @@ def test_obstacle_spheres_of_other_robots_cover_their_hulls_within_the_bound(urd
     assert len(labels) == len(balls) and sorted(set(labels)) == list(range(max(labels) + 1))
 
 
+@pytest.mark.slow
+def test_a_small_excess_is_met_where_no_interior_ball_reaches_the_surface():
+    """At 5 mm, some surface points of the Panda's base are out of every interior candidate's reach: they get
+    balls of their own, and the cover still holds every fresh hull point within the bound."""
+    hull = collision_hulls(panda_urdf_path())["panda_link0"]
+    balls = fit_obstacle_spheres(hull, excess=0.005)
+    points = np.concatenate([hull.vertices, trimesh.sample.sample_surface(hull, 5000, seed=7)[0]])
+    c, r = np.stack([b[0] for b in balls]), np.array([b[1] for b in balls])
+    assert (np.linalg.norm(points[:, None] - c[None], axis=-1) - r).min(1).max() <= 1e-4
+    assert excess_of(hull, balls) <= 0.005 + 1e-4
+
+
 def test_the_report_names_every_link_and_its_counts(tmp_path):
     """A two-link URDF of boxes' meshes: one line per link, sphere counts as fitted."""
     mesh = tmp_path / "cube.obj"
