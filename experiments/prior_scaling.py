@@ -38,7 +38,7 @@ from gpd_viz.diffusion.denoiser import Space, parameter_count
 from gpd_viz.diffusion.prior import sample_prior
 from gpd_viz.diffusion.sampler import decode
 from gpd_viz.diffusion.schedule import cosine_schedule
-from gpd_viz.importers import load_problems
+from gpd_viz.importers import first_of_each_set, load_problems
 from gpd_viz.planners import Options, get_planner
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,11 +48,9 @@ VALIDATION = ROOT / "scenes" / "validation"
 
 
 def validation_problems(per_family: int) -> list:
-    """The first ``per_family`` problems of each validation family, families in name order."""
-    by_set: dict[str, list] = {}
-    for problem in load_problems(VALIDATION):
-        by_set.setdefault(problem.set, []).append(problem)
-    return [p for name in sorted(by_set) for p in by_set[name][:per_family]]
+    """The first ``per_family`` problems of each validation family, as ``bench scenes/validation --limit`` plans
+    them (problem k with seed k)."""
+    return first_of_each_set(load_problems(VALIDATION), per_family)
 
 
 @torch.no_grad()

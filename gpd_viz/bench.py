@@ -32,6 +32,7 @@ from .planners import (
     APP_PLANNER_OF,
     APP_PLANNERS,
     DEFAULT_CHECKPOINTS,
+    SAMPLER_FLAGS,
     Context,
     Options,
     Planner,
@@ -87,6 +88,9 @@ def replay_command(problem: Problem, planner: str, seed: int, options: Options) 
     args += ["--seed", str(seed), "--samples", str(options.samples)]
     if options.steps is not None:
         args += ["--steps", str(options.steps)]
+    for flag, name, default, _ in SAMPLER_FLAGS:
+        if getattr(options, name) != default:
+            args += [flag, str(getattr(options, name))]
     for flag, space in (("--checkpoint", Space.POLYNOMIAL), ("--waypoint-checkpoint", Space.WAYPOINT)):
         given = (options.checkpoints or {}).get(space, DEFAULT_CHECKPOINTS[space])
         if given != DEFAULT_CHECKPOINTS[space]:
@@ -623,6 +627,8 @@ def run_options(options: Options) -> dict:
         "gaussian_std": options.gaussian_std,
         "checkpoints": {k: checkpoint_id(v) for k, v in sorted((options.checkpoints or {}).items())},
         "clock": str(options.clock),
+        # only where changed, so that the records written before these levers resume
+        **{name: getattr(options, name) for _, name, default, _ in SAMPLER_FLAGS if getattr(options, name) != default},
     }
 
 

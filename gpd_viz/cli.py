@@ -162,7 +162,7 @@ def _testset(args: argparse.Namespace) -> int:
 
 def _bench_setup(args: argparse.Namespace) -> tuple[list, Options]:
     """The planners and options of a bench run; ValueError or FileNotFoundError for bad ones."""
-    from .planners import Options, checkpoint_paths, get_planner, load_model
+    from .planners import SAMPLER_FLAGS, Options, checkpoint_paths, get_planner, load_model
 
     planners = [get_planner(n.strip()) for n in args.planners.split(",") if n.strip()]
     if not planners:
@@ -184,6 +184,7 @@ def _bench_setup(args: argparse.Namespace) -> tuple[list, Options]:
         checkpoints=checkpoint_paths(args.checkpoint, args.waypoint_checkpoint),
         steps=args.steps,
         clock=args.clock,
+        **{name: getattr(args, name) for _, name, _, _ in SAMPLER_FLAGS},
     )
     for space in dict.fromkeys(p.space for p in planners if p.space):
         model = load_model(space, options)  # a missing or wrong checkpoint stops the run before it starts
@@ -196,16 +197,10 @@ def _bench_setup(args: argparse.Namespace) -> tuple[list, Options]:
 
 def _bench_problems(args: argparse.Namespace) -> list:
     """The problems of ``--problems``, at most ``--limit`` per set; what cannot be read is printed."""
-    from .importers import load_problems
+    from .importers import first_of_each_set, load_problems
 
     errors: list = []
-    problems = []
-    for path in args.problems:
-        per_set: dict[str, int] = defaultdict(int)
-        for p in load_problems(path, errors):
-            per_set[p.set] += 1
-            if args.limit is None or per_set[p.set] <= args.limit:
-                problems.append(p)
+    problems = [p for path in args.problems for p in first_of_each_set(load_problems(path, errors), args.limit)]
     for e in errors:
         print(f"error: {e}", file=sys.stderr)
     return problems
@@ -352,6 +347,8 @@ def _add_testset(commands) -> None:
 
 
 def _add_bench(commands) -> None:
+    from .planners import add_sampler_arguments
+
     bench = commands.add_parser(
         "bench",
         help="run planners on benchmark problems and print success, time, length and jerk",
@@ -389,6 +386,7 @@ def _add_bench(commands) -> None:
         default=None,
         help="diffusion steps, the model's schedule respaced (default: the model's T)",
     )
+    add_sampler_arguments(bench)
     bench.add_argument(
         "--json",
         default=None,

@@ -317,6 +317,17 @@ def _json_problem(path: Path, set_name: str) -> list[Problem]:
     return [Problem(set_name, scene.name, scene)]
 
 
+def first_of_each_set(problems: list[Problem], count: int | None) -> list[Problem]:
+    """At most ``count`` problems of each set (all with None), in their order: what ``bench --limit`` plans."""
+    seen: dict[str, int] = {}
+    kept = []
+    for p in problems:
+        seen[p.set] = seen.get(p.set, 0) + 1
+        if count is None or seen[p.set] <= count:
+            kept.append(p)
+    return kept
+
+
 def load_problems(path: str | Path, errors: list[SceneError] | None = None) -> list[Problem]:
     """All problems under ``path``: a scene JSON file, a MoveIt request YAML file (its
     PlanningScene beside it, named ``sceneNNNN`` for ``requestNNNN``), a robometrics YAML file, a folder

@@ -473,6 +473,13 @@ def test_a_failure_replays_with_the_entry_point_and_the_run_s_options(tmp_path):
         str(other),
     ]
     assert "--planner" not in shlex.split(replay_command(problem, "rrt-connect", 7, options))  # not an app planner
+    levers = dataclasses.replace(options, late_updates=3, refine_steps=2)
+    words = shlex.split(replay_command(problem, "gpd", 7, levers))
+    assert words[words.index("--late-updates") :][:4] == ["--late-updates", "3", "--refine-steps", "2"]
+    assert run_options(options).keys() == run_options(Options()).keys()  # unchanged levers: earlier records resume
+    assert (run_options(levers)["late_updates"], run_options(levers)["refine_steps"]) == (3, 2)
+    with pytest.raises(ValueError, match="late updates must be >= 1 and refine steps >= 0, got 0 and 0"):
+        Options(late_updates=0)
 
 
 def test_the_benchmark_does_not_import_the_app():

@@ -117,7 +117,18 @@ def test_bench_failure_replays_headless_with_the_same_failure(tmp_path, capsys):
     """Two diffusion steps of four samples: the best final sample collides, the same way every time."""
     robometrics = benchmarks_or_skip() / "robometrics" / "demo_set.yaml"
     out = tmp_path / "run.json"
-    args = ["bench", "--problems", str(CUBBY), str(robometrics), "--limit", "2", "--planners", "gpd"]
+    args = [
+        "bench",
+        "--problems",
+        str(CUBBY),
+        str(robometrics),
+        "--limit",
+        "2",
+        "--planners",
+        "gpd",
+        "--refine-steps",
+        "1",
+    ]
     code = cli.main([*args, "--samples", "4", "--steps", "2", "--seed", "5", "--json", str(out), "-q"])
     assert code == 0
     printed = capsys.readouterr().out
@@ -130,6 +141,7 @@ def test_bench_failure_replays_headless_with_the_same_failure(tmp_path, capsys):
         assert f"{r.set}/{r.problem} gpd (seed {r.seed}): {r.failure}\n    {r.replay}\n" in printed
         command = shlex.split(r.replay)
         assert command[:4] == ["python", "-m", "gpd_viz", "app"] and command[command.index("--seed") + 1] == str(r.seed)
+        assert command[command.index("--refine-steps") + 1] == "1"  # the run's sampler, replayed
         rrd = tmp_path / f"{r.problem}.rrd"
         result = run_app(*command[4:], "--headless", "--record", str(rrd), timeout=300)
         assert result.returncode in (0, 1), result.stderr

@@ -28,7 +28,7 @@ def setup():
     return scene, SphereChecker(scene, robot), model, cosine_schedule(8), Normalisation(robot.lower, robot.upper)
 
 
-def run(setup, guides, guidance=True, seed=0):
+def run(setup, guides, guidance=True, seed=0, **levers):
     scene, checker, model, schedule, norm = setup
     return list(
         guided_steps(
@@ -42,6 +42,7 @@ def run(setup, guides, guidance=True, seed=0):
             scene.goal.joints,
             torch.Generator().manual_seed(seed),
             guidance=guidance,
+            **levers,
         )
     )
 
@@ -63,6 +64,22 @@ def test_guidance_lowers_the_cost(setup):
     guided = run(setup, strong)[-1].cost.mean()
     free = run(setup, strong, guidance=False)[-1].cost.mean()
     assert guided < free
+
+
+def test_late_updates_and_refinement_lower_the_cost_and_keep_the_stream(setup):
+    strong = (Guide("strong", "intersection", 0.03, scale=0.2),)
+    plain = run(setup, strong)
+    late, refined = run(setup, strong, late_updates=3), run(setup, strong, refine_steps=4)
+    for steps in (late, refined):
+        assert [s.t for s in steps] == [s.t for s in plain]
+        assert steps[-1].cost.mean() < plain[-1].cost.mean()
+    # the last quarter (t < 2 of T = 8) is where the extra steps go: the records before it are the same
+    assert all(torch.equal(a.x, b.x) for a, b in zip(plain[:7], late[:7]))
+    assert not torch.equal(plain[7].update, late[7].update)
+    assert all(torch.equal(a.x, b.x) for a, b in zip(plain[:-1], refined[:-1]))
+    assert torch.equal(refined[-1].x[..., 0], plain[-1].x[..., 0])  # the ends stay pinned
+    with pytest.raises(ValueError, match="late_updates must be >= 1"):
+        run(setup, strong, late_updates=0)
 
 
 def test_non_finite_values_are_caught(setup):

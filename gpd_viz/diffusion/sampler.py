@@ -110,8 +110,16 @@ def guided_steps(
     goal,
     generator: torch.Generator | None = None,
     guidance: bool = True,
+    late_updates: int = 1,
+    refine_steps: int = 0,
 ) -> Iterator[Step]:
-    """Yield T + 1 :class:`Step` records of guided sampling from start to goal (7 joints each)."""
+    """Yield T + 1 :class:`Step` records of guided sampling from start to goal (7 joints each).
+
+    ``late_updates``: guidance steps per denoising step in the last quarter of the schedule, each from the
+    gradient where the previous one led (as MPD does); ``refine_steps``: noise-free guidance steps on the
+    final sample, at the last step's scales. The last record holds the refined sample."""
+    if late_updates < 1 or refine_steps < 0:
+        raise ValueError(f"late_updates must be >= 1 and refine_steps >= 0, got {late_updates} and {refine_steps}")
     space = model.config.space
     device = next(model.parameters()).device
     if not guides:
@@ -142,15 +150,21 @@ def guided_steps(
         terms, colliding, grad_q = guide_costs_and_gradient(checker, guides, q)  # one forward kinematics pass
         return x_rad, q, decode_gradient(grad_q, space, x_rad.shape[-1]) * interior, lambda: (terms, colliding)
 
+    def step_from(grad: torch.Tensor, t: int) -> torch.Tensor:
+        """The guidance step in normalised units: each guide's step has size lambda whatever its cost's scale."""
+        grad_n = grad * scale  # chain rule: x_rad = scale * x_n + offset
+        norm = grad_n.flatten(-2).norm(dim=-1)[..., None, None].clamp_min(1e-9)
+        return -weights[t] * grad_n / norm
+
     zeros = torch.zeros_like(x)
+    late = schedule.steps // 4
     for t in reversed(range(schedule.steps)):
         x_rad, q, grad, costs = evaluate(x, guidance)
         update = None
         if guidance:
-            lam = weights[t]
-            grad_n = grad * scale  # chain rule: x_rad = scale * x_n + offset
-            norm = grad_n.flatten(-2).norm(dim=-1)[..., None, None].clamp_min(1e-9)
-            update = -lam * grad_n / norm  # normalised units: each guide's step has size lambda
+            update = step_from(grad, t)
+            for _ in range(late_updates - 1 if t < late else 0):
+                update = update + step_from(evaluate(x + update, True)[2], t)
         yield Step(
             t + 1, x_rad, q, zeros if grad is None else grad, zeros if update is None else update * scale, costs, space
         )
@@ -158,5 +172,7 @@ def guided_steps(
         if not torch.isfinite(x).all():
             bad = (~torch.isfinite(x)).flatten(1).any(-1).nonzero()[:, 0].tolist()
             raise SamplerError(f"non-finite values at diffusion step {t} in guide(s) {bad}")
+    for _ in range(refine_steps if guidance else 0):
+        x = fix_endpoints(x + step_from(evaluate(x, True)[2], 0), start_n, goal_n)
     x_rad, q, _, costs = evaluate(x, False)
     yield Step(0, x_rad, q, zeros, zeros, costs, space)

@@ -23,8 +23,9 @@ planners in ``PLANNERS``; a new family is one more module and one more entry in
 
 The app runs the diffusion planners, whose steps it shows (:data:`APP_PLANNERS`), and stitches after
 every run, so a stitching planner's run in the app is its diffusion planner's run (:data:`APP_PLANNER_OF`).
-Those two are defined here; every other name is imported on first use, because the planners import
-torch and a command line lists the app's planners before it needs them.
+Those two, and the sampler's command-line flags, are defined here; every other name is imported
+on first use, because the planners import torch and a command line lists the app's planners before it
+needs them.
 """
 
 from __future__ import annotations
@@ -35,6 +36,18 @@ from ..lazy import lazy_names
 
 APP_PLANNERS = ("gpd", "gpd-7g", "pd", "waypoint")
 APP_PLANNER_OF = {"gpds": "gpd", "pds": "pd"}
+# The sampler's levers as flags of every command that plans: (flag, Options field, default, help).
+SAMPLER_FLAGS = (
+    ("--late-updates", "late_updates", 1, "guidance steps per denoising step in the schedule's last quarter"),
+    ("--refine-steps", "refine_steps", 0, "noise-free guidance steps on the final samples"),
+)
+
+
+def add_sampler_arguments(parser) -> None:
+    """The :data:`SAMPLER_FLAGS` on an ``argparse`` parser."""
+    for flag, name, default, text in SAMPLER_FLAGS:
+        parser.add_argument(flag, dest=name, type=int, default=default, help=f"{text} (default: {default})")
+
 
 _HOMES = {
     "Options": "base",
@@ -61,7 +74,9 @@ _HOMES = {
     "stitch_stream": "stitch",
 }
 
-__all__, __getattr__, __dir__ = lazy_names(__name__, _HOMES, ("APP_PLANNERS", "APP_PLANNER_OF"))
+__all__, __getattr__, __dir__ = lazy_names(
+    __name__, _HOMES, ("APP_PLANNERS", "APP_PLANNER_OF", "SAMPLER_FLAGS", "add_sampler_arguments")
+)
 
 
 if TYPE_CHECKING:  # for type checkers and editors; at run time __getattr__ imports on first use

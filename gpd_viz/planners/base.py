@@ -22,6 +22,8 @@ class Options:
     seed: int = 0
     scale: float = 1.0  # multiplies every guide's scale
     steps: int | None = None  # diffusion steps; fewer than the model's T respace its schedule
+    late_updates: int = 1  # guidance steps per denoising step in the schedule's last quarter
+    refine_steps: int = 0  # noise-free guidance steps on the final samples
     rrt_time: float = 2.0  # s, for rrt-connect
     stitch_time: float = 5.0  # s, bound on the whole stitching
     smooth: bool = True  # replace a stitched path by the lowest-degree free polynomial near it
@@ -33,6 +35,10 @@ class Options:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "clock", Clock.parse(self.clock, "clock"))
+        if self.late_updates < 1 or self.refine_steps < 0:
+            raise ValueError(
+                f"late updates must be >= 1 and refine steps >= 0, got {self.late_updates} and {self.refine_steps}"
+            )
 
 
 @dataclass(kw_only=True)

@@ -74,6 +74,8 @@ def diffusion_steps(
         context.goal,
         generator,
         guidance=planner.guidance,
+        late_updates=options.late_updates,
+        refine_steps=options.refine_steps,
     )
 
 

@@ -14,7 +14,7 @@ import sys
 import threading
 from pathlib import Path
 
-from ..planners import APP_PLANNERS
+from ..planners import APP_PLANNERS, SAMPLER_FLAGS, add_sampler_arguments
 
 DESCRIPTION = (
     "Serve a scene and the GPD planner's every diffusion step to a web browser (viser), or record a plan for Rerun."
@@ -77,6 +77,7 @@ def _add_planner_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--steps", type=int, default=None, help="diffusion steps T (default: the model's; fewer respace its schedule)"
     )
+    add_sampler_arguments(parser)
 
 
 def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
@@ -163,7 +164,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"gpd_viz: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     checkpoints = checkpoint_paths(args.checkpoint, args.waypoint_checkpoint)
-    options = Options(samples=args.samples, seed=args.seed, checkpoints=checkpoints, steps=args.steps)
+    levers = {name: getattr(args, name) for _, name, _, _ in SAMPLER_FLAGS}
+    options = Options(samples=args.samples, seed=args.seed, checkpoints=checkpoints, steps=args.steps, **levers)
     if args.headless:
         from .headless import record
 
