@@ -10,7 +10,7 @@ of scenes/validation:
 
 - **unguided**: the share of the prior's own samples (no guidance, seed k on problem k) that pybullet passes
   along the whole densified path;
-- **gpd**: gpd's success with this prior (bench's seeds and verdict: problem k planned with seed k);
+- **gpd**: gpd's success with this prior (bench's verdict; problem k of the list planned with seed k);
 - **UNet ms per step** at 32 and 224 samples on the fast inference path, one thread, CPU clock, the median
   of 50 calls.
 
@@ -48,8 +48,7 @@ VALIDATION = ROOT / "scenes" / "validation"
 
 
 def validation_problems(per_family: int) -> list:
-    """The first ``per_family`` problems of each validation family, as ``bench scenes/validation --limit`` plans
-    them (problem k with seed k)."""
+    """The first ``per_family`` problems of each validation family: those of ``bench scenes/validation --limit``."""
     return first_of_each_set(load_problems(VALIDATION), per_family)
 
 

@@ -5,9 +5,10 @@ noise-free guidance steps on the final samples.
 
 A variant ``L/R`` plans with ``Options(late_updates=L, refine_steps=R)``: L guidance steps per denoising
 step in the schedule's last quarter (MPD takes several there), R guidance steps after the last one. Every
-variant plans the same problems with the same seeds (problem k with seed k, as bench does) and pybullet
-judges each path. Prints per variant the problems solved, the median denoising time, the median jerk of its
-solutions and the problems that it solves and the first variant does not, and the reverse.
+variant plans the same problems with the same seeds (problem k of the list with seed k) and pybullet
+judges each path, as bench does. Prints per variant the problems solved, the median denoising time, the
+median jerk of its solutions, the problems that it solves and the first variant does not, and the
+reverse, and the problems solved per family.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ def main() -> None:
     torch.set_num_threads(1)
     problems = first_of_each_set(load_problems(VALIDATION), args.per_family)
     planner = get_planner(args.planner)
+    families = list(dict.fromkeys(p.set for p in problems))
     results = {}
     for variant in args.variants.split(","):
         late, refine = (int(v) for v in variant.split("/"))
@@ -48,6 +50,7 @@ def main() -> None:
                 jerks.append(record.jerk)
             times.append(record.time_denoise_s)
         results[variant] = solved
+        by_family = {f: sum(k in solved for k, p in enumerate(problems) if p.set == f) for f in families}
         first = results[next(iter(results))]
         print(
             f"{args.planner} late {late} refine {refine}: {len(solved)}/{len(problems)} solved, median denoising "
@@ -55,6 +58,7 @@ def main() -> None:
             f"against the first: +{len(solved - first)} -{len(first - solved)}",
             flush=True,
         )
+        print("    " + ", ".join(f"{f} {n}" for f, n in by_family.items()), flush=True)
 
 
 if __name__ == "__main__":
