@@ -448,10 +448,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+
     from .scene import SceneError
 
     args = build_parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        # A SIGTERM (kill, a job scheduler) stops a command as Ctrl-C does, so that it stops its workers too.
+        signal.signal(signal.SIGTERM, _interrupt)
     try:
         return args.run(args)
     except SceneError as e:

@@ -1,6 +1,8 @@
+import contextlib
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -94,6 +96,31 @@ def test_hard_and_wide_families(tmp_path):
             assert checker.check_path(bernstein.decode(torch.tensor(a, dtype=torch.float64)).T.numpy()).valid
     with pytest.raises(ValueError, match="unknown scene family 'kitchen'"):
         make_problem("kitchen", 0)
+
+
+def test_a_terminated_datagen_stops_its_workers(tmp_path):
+    """SIGTERM to the command (as ``kill`` sends) ends it and its worker processes, not the command alone."""
+    import psutil
+
+    command = [sys.executable, "-m", "gpd_viz", "datagen", "--out", str(tmp_path / "d"), "--scenes", "40"]
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}  # no pipe that a stray worker holds open
+    job = subprocess.Popen([*command, "--workers", "2", "-q"], cwd=ROOT, **quiet)
+    parent = psutil.Process(job.pid)
+    deadline = time.monotonic() + 120
+    while len(parent.children()) < 2 and time.monotonic() < deadline:  # the pool's workers (and its tracker)
+        time.sleep(0.2)
+    workers = parent.children(recursive=True)
+    try:
+        assert len(workers) >= 2
+        time.sleep(3)  # the workers are busy with their first shards
+        job.terminate()
+        code = job.wait(timeout=60)
+        _, alive = psutil.wait_procs(workers, timeout=30)
+        assert code == 130 and not alive, (code, alive)
+    finally:
+        for process in [parent, *workers]:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                process.kill()
 
 
 @pytest.mark.parametrize(

@@ -223,18 +223,20 @@ def _readable(path: Path) -> bool:
         return False
 
 
+def _shard_task(task: tuple[GenConfig, int, Path]) -> dict:
+    return make_shard(*task)
+
+
 def _run_local(config: GenConfig, out: Path, pending: list[int], workers: int):
     if workers == 1:
         for k in pending:
             yield make_shard(config, k, out)
         return
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(make_shard, config, k, out) for k in pending]
-        for f in as_completed(futures):
-            yield f.result()
+    # Leaving the block, by the end or by an interrupt, terminates the workers: none goes on alone.
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        yield from pool.imap_unordered(_shard_task, [(config, k, out) for k in pending])
 
 
 def _run_ray(config: GenConfig, out: Path, pending: list[int], address: str):
