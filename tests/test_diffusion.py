@@ -264,11 +264,11 @@ def test_denoise_step_adds_guidance_to_the_mean_and_keeps_leading_dims():
 # ----------------------------------------------------------------------------- checkpoints
 
 
-def saved(tmp_path, config=SMALL, name="prior.pt"):
+def saved(tmp_path, config=SMALL, name="prior.pt", families=("lines",)):
     model = TemporalUNet(config)
     norm = Normalisation(torch.full((7,), -1.0), torch.full((7,), 1.0))
     card = {
-        "data": {"trajectories": 10, "scenes": 3, "families": ["lines"], "path": "data"},
+        "data": {"trajectories": 10, "scenes": 3, "families": list(families), "path": "data"},
         "steps": 5,
         "final_loss": 0.25,
         "date": "2025-01-01",
@@ -277,6 +277,11 @@ def saved(tmp_path, config=SMALL, name="prior.pt"):
         "command": "python -m gpd_viz train data",
     }
     return save_checkpoint(tmp_path / name, model.state_dict(), config, norm, card), model
+
+
+def test_a_card_gives_a_weighted_mix_of_families_as_shares(tmp_path):
+    path, _ = saved(tmp_path, families=("box", "cubby_hard", "box", "box"))
+    assert "- families: box 3/4, cubby_hard 1/4 (shares of the scenes)\n" in write_model_card(path).read_text()
 
 
 def test_checkpoint_round_trip_with_weights_only(tmp_path):

@@ -150,7 +150,7 @@ def write_model_card(checkpoint_path: str | Path) -> Path:
         "",
         f"- trajectories: {data.get('trajectories', '?')}",
         f"- scenes: {data.get('scenes', '?')}",
-        f"- families: {', '.join(data.get('families', [])) or '?'}",
+        f"- families: {_families(data.get('families', [])) or '?'}",
         f"- data set: `{data.get('path', '?')}`",
         "",
         "## Training",
@@ -187,3 +187,11 @@ def write_model_card(checkpoint_path: str | Path) -> Path:
 
 def _fmt(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value if value is not None else "?")
+
+
+def _families(names: list[str]) -> str:
+    """The data set's scene mix: each family once, with its share of the scenes where they differ."""
+    counts = {name: names.count(name) for name in dict.fromkeys(names)}
+    if len(set(counts.values())) <= 1:
+        return ", ".join(counts)
+    return ", ".join(f"{name} {count}/{len(names)}" for name, count in counts.items()) + " (shares of the scenes)"
