@@ -14,8 +14,8 @@ of scenes/validation:
 - **UNet ms per step** at 32 and 224 samples on the fast inference path, one thread, CPU clock, the median
   of 50 calls.
 
-``plot`` draws both rates against the number of training trajectories, one line per model size, with 95 %
-Wilson intervals. Nothing here reads a benchmark set: the validation problems exist for choosing models.
+``plot`` draws both rates against the number of training trajectories, one line per model size and data
+set, with 95 % Wilson intervals. Nothing here reads a benchmark set: the validation problems exist for choosing models.
 """
 
 from __future__ import annotations
@@ -92,6 +92,7 @@ def evaluate(path: Path, problems: list, samples: int) -> dict:
         "base": config.base,
         "mults": list(config.mults),
         "trajectories": card["data"]["trajectories"],
+        "data": Path(card["data"]["path"]).name,  # the data set's folder: one curve per data set and size
         "families": card["data"]["families"],
         "steps": card["steps"],
         "train_seconds": card["train_seconds"],
@@ -120,14 +121,16 @@ def plot(entries: list[dict], out: Path) -> None:
     panels = (("unguided_free", "unguided_samples", "unguided samples collision-free (%)"),)
     panels += (("gpd_solved", "problems", "gpd success on validation problems (%)"),)
     for ax, (hits, of, title) in zip(axes, panels, strict=True):
-        for size in sorted({e["parameters"] for e in entries}):
-            rows = sorted((e for e in entries if e["parameters"] == size), key=lambda e: e["trajectories"])
+        for size, data in sorted({(e["parameters"], e["data"]) for e in entries}):
+            rows = [e for e in entries if (e["parameters"], e["data"]) == (size, data)]
+            rows.sort(key=lambda e: e["trajectories"])
             x = [e["trajectories"] / 1e3 for e in rows]
             y = [100 * e[hits] / e[of] for e in rows]
             bounds = [wilson(e[hits], e[of]) for e in rows]
             low = [v - 100 * b[0] for v, b in zip(y, bounds, strict=True)]
             high = [100 * b[1] - v for v, b in zip(y, bounds, strict=True)]
-            ax.errorbar(x, y, yerr=[low, high], marker="o", capsize=3, label=f"{size / 1e3:.0f} k parameters")
+            label = f"{size / 1e3:.0f} k parameters, {data}"
+            ax.errorbar(x, y, yerr=[low, high], marker="o", capsize=3, label=label)
         ax.set_xlabel("training trajectories (thousands)")
         ax.set_title(title)
         ax.set_ylim(0, 100)
