@@ -4,7 +4,7 @@ the validation problems, and its UNet's time per step; then the plot docs/prior_
     python experiments/prior_scaling.py evaluate CHECKPOINT [CHECKPOINT ...] [--per-family 10] [--samples 32]
     python experiments/prior_scaling.py plot [--per-family 10]
 
-``evaluate`` adds one entry per checkpoint to docs/bench/prior_scaling.json (a checkpoint already there, by
+``evaluate`` adds one entry per checkpoint to docs/prior_scaling.json (a checkpoint already there, by
 name and content, on the same problems, is skipped), on the first ``--per-family`` problems of each family
 of scenes/validation:
 
@@ -42,7 +42,7 @@ from gpd_viz.importers import first_of_each_set, load_problems
 from gpd_viz.planners import Options, get_planner
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "docs" / "bench" / "prior_scaling.json"
+RESULTS = ROOT / "docs" / "prior_scaling.json"
 PICTURE = ROOT / "docs" / "prior_scaling.png"
 VALIDATION = ROOT / "scenes" / "validation"
 
