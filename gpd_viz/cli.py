@@ -459,9 +459,10 @@ def main(argv: list[str] | None = None) -> int:
     from .scene import SceneError
 
     args = build_parser().parse_args(argv)
-    if threading.current_thread() is threading.main_thread():
-        # A SIGTERM (kill, a job scheduler) stops a command as Ctrl-C does, so that it stops its workers too.
-        signal.signal(signal.SIGTERM, _interrupt)
+    main_thread = threading.current_thread() is threading.main_thread()
+    # A SIGTERM (kill, a job scheduler) stops a command as Ctrl-C does, so that it stops its workers too;
+    # a caller's own handler (main called in-process) is put back afterwards.
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
     try:
         return args.run(args)
     except SceneError as e:
@@ -470,3 +471,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
