@@ -32,6 +32,7 @@ from .planners import (
     APP_PLANNER_OF,
     APP_PLANNERS,
     DEFAULT_CHECKPOINTS,
+    LEVERS_UNNAMED,
     SAMPLER_FLAGS,
     Context,
     Options,
@@ -88,9 +89,8 @@ def replay_command(problem: Problem, planner: str, seed: int, options: Options) 
     args += ["--seed", str(seed), "--samples", str(options.samples)]
     if options.steps is not None:
         args += ["--steps", str(options.steps)]
-    for flag, name, default, _ in SAMPLER_FLAGS:
-        if getattr(options, name) != default:
-            args += [flag, str(getattr(options, name))]
+    for flag, name, _, _ in SAMPLER_FLAGS:  # always named: the record replays as it ran whatever the defaults
+        args += [flag, str(getattr(options, name))]
     for flag, space in (("--checkpoint", Space.POLYNOMIAL), ("--waypoint-checkpoint", Space.WAYPOINT)):
         given = (options.checkpoints or {}).get(space, DEFAULT_CHECKPOINTS[space])
         if given != DEFAULT_CHECKPOINTS[space]:
@@ -552,7 +552,10 @@ def read_run(path) -> tuple[list[Record], dict | None]:
             wrong = [f"without {f!r}" for f in RECORD_FIELDS if f not in fields]
             wrong += [f"with unknown {f!r}" for f in sorted(fields - set(RECORD_FIELDS))]
             raise ValueError(f"{path}: record {i} is not a bench record ({', '.join(wrong) or 'not an object'})")
-    return [Record(**r) for r in data["records"]], data.get("options")
+    options = data.get("options")
+    if isinstance(options, dict):  # a file written before the sampler's levers ran with these
+        options = {**LEVERS_UNNAMED, **options}
+    return [Record(**r) for r in data["records"]], options
 
 
 def read_records(path) -> list[Record]:
@@ -627,8 +630,7 @@ def run_options(options: Options) -> dict:
         "gaussian_std": options.gaussian_std,
         "checkpoints": {k: checkpoint_id(v) for k, v in sorted((options.checkpoints or {}).items())},
         "clock": str(options.clock),
-        # only where changed, so that the records written before these levers resume
-        **{name: getattr(options, name) for _, name, default, _ in SAMPLER_FLAGS if getattr(options, name) != default},
+        **{name: getattr(options, name) for _, name, _, _ in SAMPLER_FLAGS},
     }
 
 

@@ -21,6 +21,7 @@ from gpd_viz.bench import (
     paper_tables,
     read_run,
     replay_command,
+    resume_run,
     run_options,
     run_tasks,
     success_by_budget,
@@ -469,6 +470,10 @@ def test_a_failure_replays_with_the_entry_point_and_the_run_s_options(tmp_path):
         "4",
         "--steps",
         "8",
+        "--late-updates",
+        "1",
+        "--refine-steps",
+        "32",
         "--checkpoint",
         str(other),
     ]
@@ -476,10 +481,21 @@ def test_a_failure_replays_with_the_entry_point_and_the_run_s_options(tmp_path):
     levers = dataclasses.replace(options, late_updates=3, refine_steps=2)
     words = shlex.split(replay_command(problem, "gpd", 7, levers))
     assert words[words.index("--late-updates") :][:4] == ["--late-updates", "3", "--refine-steps", "2"]
-    assert run_options(options).keys() == run_options(Options()).keys()  # unchanged levers: earlier records resume
     assert (run_options(levers)["late_updates"], run_options(levers)["refine_steps"]) == (3, 2)
-    with pytest.raises(ValueError, match="late updates must be >= 1 and refine steps >= 0, got 0 and 0"):
+    with pytest.raises(ValueError, match="late updates must be >= 1 and refine steps >= 0, got 0 and 32"):
         Options(late_updates=0)
+
+
+def test_records_written_before_the_levers_read_as_run_without_them(tmp_path):
+    """A file whose options name no levers ran with one update per step and no refinement: resuming it with
+    the present defaults (refinement on) is refused, with the levers that it ran with, it goes on."""
+    path = tmp_path / "old.json"
+    old = {k: v for k, v in run_options(Options()).items() if k not in ("late_updates", "refine_steps")}
+    write_run(path, [], old)
+    assert read_run(path)[1] == {**old, "late_updates": 1, "refine_steps": 0}
+    with pytest.raises(ValueError, match="refine_steps: 0 there, 32 here"):
+        resume_run(path, run_options(Options()))
+    assert resume_run(path, run_options(Options(refine_steps=0))) == []
 
 
 def test_the_benchmark_does_not_import_the_app():

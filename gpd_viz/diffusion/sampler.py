@@ -18,13 +18,14 @@ sampler imports none of them.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterator
 
 import torch
 
 from .. import bernstein
 from ..collision import SphereChecker
-from ..costs import Guide, guide_costs_and_gradient
+from ..costs import Guide, GuideKind, guide_costs_and_gradient
 from .dataset import Normalisation
 from .denoiser import Space, TemporalUNet
 from .prior import denoise_step, fix_endpoints
@@ -117,7 +118,9 @@ def guided_steps(
 
     ``late_updates``: guidance steps per denoising step in the last quarter of the schedule, each from the
     gradient where the previous one led (as MPD does); ``refine_steps``: noise-free guidance steps on the
-    final sample, at the last step's scales. The last record holds the refined sample."""
+    final sample, at the last step's scales, each guide's batch under the swept volume of the guide's
+    clearance: an intersection guide frees the waypoints only, and the path must be free between them too.
+    The last record holds the refined sample."""
     if late_updates < 1 or refine_steps < 0:
         raise ValueError(f"late_updates must be >= 1 and refine_steps >= 0, got {late_updates} and {refine_steps}")
     space = model.config.space
@@ -141,7 +144,7 @@ def guided_steps(
         [[gd.weight(int(t)) for gd in guides] for t in schedule.model_steps.tolist()], device=device
     )[..., None, None, None]
 
-    def evaluate(x_n: torch.Tensor, with_grad: bool):
+    def evaluate(x_n: torch.Tensor, with_grad: bool, guides: tuple[Guide, ...] = guides):
         """x_t in radians, its waypoints, the gradient (with_grad) and a function giving the costs."""
         x_rad = fix_endpoints(normalisation.denormalise(x_n), start, goal)
         q = decode(x_rad, space)
@@ -172,7 +175,8 @@ def guided_steps(
         if not torch.isfinite(x).all():
             bad = (~torch.isfinite(x)).flatten(1).any(-1).nonzero()[:, 0].tolist()
             raise SamplerError(f"non-finite values at diffusion step {t} in guide(s) {bad}")
+    swept = tuple(dataclasses.replace(gd, kind=GuideKind.SWEPT) for gd in guides)
     for _ in range(refine_steps if guidance else 0):
-        x = fix_endpoints(x + step_from(evaluate(x, True)[2], 0), start_n, goal_n)
+        x = fix_endpoints(x + step_from(evaluate(x, True, swept)[2], 0), start_n, goal_n)
     x_rad, q, _, costs = evaluate(x, False)
     yield Step(0, x_rad, q, zeros, zeros, costs, space)

@@ -39,8 +39,10 @@ APP_PLANNER_OF = {"gpds": "gpd", "pds": "pd"}
 # The sampler's levers as flags of every command that plans: (flag, Options field, default, help).
 SAMPLER_FLAGS = (
     ("--late-updates", "late_updates", 1, "guidance steps per denoising step in the schedule's last quarter"),
-    ("--refine-steps", "refine_steps", 0, "noise-free guidance steps on the final samples"),
+    ("--refine-steps", "refine_steps", 32, "noise-free guidance steps on the final samples"),
 )
+# The levers' values in records and replay commands that name none: those written before the levers.
+LEVERS_UNNAMED = {"late_updates": 1, "refine_steps": 0}
 
 
 def add_sampler_arguments(parser) -> None:
@@ -75,7 +77,7 @@ _HOMES = {
 }
 
 __all__, __getattr__, __dir__ = lazy_names(
-    __name__, _HOMES, ("APP_PLANNERS", "APP_PLANNER_OF", "SAMPLER_FLAGS", "add_sampler_arguments")
+    __name__, _HOMES, ("APP_PLANNERS", "APP_PLANNER_OF", "SAMPLER_FLAGS", "LEVERS_UNNAMED", "add_sampler_arguments")
 )
 
 

@@ -23,7 +23,7 @@ class Options:
     scale: float = 1.0  # multiplies every guide's scale
     steps: int | None = None  # diffusion steps; fewer than the model's T respace its schedule
     late_updates: int = 1  # guidance steps per denoising step in the schedule's last quarter
-    refine_steps: int = 0  # noise-free guidance steps on the final samples
+    refine_steps: int = 32  # noise-free guidance steps on the final samples
     rrt_time: float = 2.0  # s, for rrt-connect
     stitch_time: float = 5.0  # s, bound on the whole stitching
     smooth: bool = True  # replace a stitched path by the lowest-degree free polynomial near it

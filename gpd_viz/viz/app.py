@@ -258,7 +258,14 @@ def main(
                 first = failures.entries[0]
                 scene_path, problem = first.scene, first.key
                 planner = first.app_planner if first.app_planner in APP_PLANNERS else planner
-                options = dataclasses.replace(options, seed=first.seed, samples=first.samples, steps=first.steps)
+                options = dataclasses.replace(
+                    options,
+                    seed=first.seed,
+                    samples=first.samples,
+                    steps=first.steps,
+                    late_updates=first.late_updates,
+                    refine_steps=first.refine_steps,
+                )
         selection = open_problem(scene_path, problem)
         prepared = prepare(selection.problem.scene, options.device, options.seed)
         check_port_free(host, port)

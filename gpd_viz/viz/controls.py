@@ -13,10 +13,21 @@ import viser.uplot as uplot
 
 from ..bernstein import HORIZON
 from ..costs import PRESETS, Guide
-from ..planners import PLANNERS
+from ..planners import PLANNERS, SAMPLER_FLAGS
 from . import APP_PLANNERS
 from .focus import ALL, FOCUS_CHOICES
 from .run_view import FOCUS_COLOR, GUIDE_COLOR_NAMES, LEGEND, guide_color
+
+MAX_LATE_UPDATES = 8  # the app's bounds on the sampler's levers: a browser can ask for no more work
+MAX_REFINE_STEPS = 256
+
+
+def bounded(number: viser.GuiNumberHandle) -> int:
+    """A number control's value as an int within its bounds: a browser may send any value."""
+    value = float(number.value)
+    if value != value:  # NaN
+        return int(number.min)
+    return int(round(min(max(value, number.min), number.max)))
 
 
 def _hex(rgb: tuple[int, int, int]) -> str:
@@ -33,12 +44,14 @@ class Controls:
         samples: int,
         seed: int,
         initial_steps: int,
+        late_updates: int = 1,
+        refine_steps: int = 0,
         recordings_dir: str = "recordings",
     ):
         """The panel's folders; ``steps`` is the model's T, ``initial_steps`` the T a run starts with."""
         self._gui = server.gui
         with self._gui.add_folder("Run"):
-            self._add_run(steps, planner, samples, seed, initial_steps, recordings_dir)
+            self._add_run(steps, planner, samples, seed, initial_steps, recordings_dir, (late_updates, refine_steps))
         with self._gui.add_folder("Diffusion step"):
             self._add_step(steps)
         with self._gui.add_folder("Focus"):
@@ -49,7 +62,14 @@ class Controls:
         self.set_guides(PRESETS[PLANNERS[planner].preset])
 
     def _add_run(
-        self, steps: int, planner: str, samples: int, seed: int, initial_steps: int, recordings_dir: str
+        self,
+        steps: int,
+        planner: str,
+        samples: int,
+        seed: int,
+        initial_steps: int,
+        recordings_dir: str,
+        levers: tuple[int, int],
     ) -> None:
         gui = self._gui
         self.planner = gui.add_dropdown("Planner", APP_PLANNERS, initial_value=planner)
@@ -64,6 +84,7 @@ class Controls:
             hint="the model's training T, or fewer: the schedule is respaced",
         )
         self.seed = gui.add_number("Seed", seed, step=1)
+        self._add_levers(*levers)
         self._guide_folder = gui.add_folder("Guides")
         self.guide_boxes: list[viser.GuiCheckboxHandle] = []
         self.run = gui.add_button("Run", icon=viser.Icon.PLAYER_PLAY, hint="stream every diffusion step")
@@ -79,6 +100,16 @@ class Controls:
             "Download recording", icon=viser.Icon.DOWNLOAD, hint="the recording, to this browser's downloads"
         )
         self.message = gui.add_markdown("")
+
+    def _add_levers(self, late_updates: int, refine_steps: int) -> None:
+        hints = {name: text for _, name, _, text in SAMPLER_FLAGS}
+        with self._gui.add_folder("Sampler", expand_by_default=False):
+            self.late_updates = self._gui.add_number(
+                "Late updates", late_updates, min=1, max=MAX_LATE_UPDATES, step=1, hint=hints["late_updates"]
+            )
+            self.refine_steps = self._gui.add_number(
+                "Refine steps", refine_steps, min=0, max=MAX_REFINE_STEPS, step=1, hint=hints["refine_steps"]
+            )
 
     def _add_step(self, steps: int) -> None:
         gui = self._gui

@@ -16,6 +16,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..planners import LEVERS_UNNAMED, SAMPLER_FLAGS
+
 # Why a plan failed, from the failure text the benchmark wrote (evaluation.judge, stitching, OMPL).
 REASONS = ("collides", "limits", "goal not reached", "no stitch", "no path", "other")
 _REASON_MARKS = (
@@ -49,6 +51,8 @@ class Failure:
     app_planner: str | None  # the app's planner for it (gpds -> gpd); None for gs and rrt-connect
     samples: int
     steps: int | None
+    late_updates: int
+    refine_steps: int
 
     @property
     def reason(self) -> str:
@@ -84,6 +88,8 @@ def _replay_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--samples", type=int, default=32)
     parser.add_argument("--steps", type=int, default=None)
+    for flag, name, _, _ in SAMPLER_FLAGS:
+        parser.add_argument(flag, dest=name, type=int, default=LEVERS_UNNAMED[name])
     return parser
 
 
@@ -112,6 +118,8 @@ def _failure(record: dict, root: Path) -> Failure | str:
         app_planner=args.planner,
         samples=args.samples,
         steps=args.steps,
+        late_updates=args.late_updates,
+        refine_steps=args.refine_steps,
     )
 
 

@@ -116,6 +116,7 @@ class FailuresPanel:
         c.samples.value = failure.samples
         if failure.steps is not None:
             c.steps.value = min(failure.steps, c.steps.max)
+        c.late_updates.value, c.refine_steps.value = failure.late_updates, failure.refine_steps
         how = (
             f"ready to **Run** as **{failure.app_planner}**"
             if runs
@@ -124,5 +125,6 @@ class FailuresPanel:
         steps = f"T = {failure.steps}" if failure.steps is not None else "the model's T"
         self.detail.content = (
             f"**{failure.label}** ({failure.reason}): {failure.text}  \n"
-            f"Seed {failure.seed}, {failure.samples} samples per guide, {steps}; {how}."
+            f"Seed {failure.seed}, {failure.samples} samples per guide, {steps}, {failure.late_updates} late "
+            f"update(s), {failure.refine_steps} refine steps; {how}."
         )

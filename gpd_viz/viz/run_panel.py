@@ -30,7 +30,7 @@ from ..costs import PRESETS, Guide
 from ..planners import PLANNERS, Options, diffusion_steps, stitch_candidates, stitch_stream
 from ..stitching import StitchResult
 from ..validity import paths_pass
-from .controls import Controls
+from .controls import Controls, bounded
 from .draw_loop import DrawLoop
 from .focus import NUMBER, PathJudge, focus_readout, pick
 from .history import RunHistory, StepFrame
@@ -95,6 +95,8 @@ class RunPanel:
             samples=options.samples,
             seed=options.seed,
             initial_steps=options.steps or steps,
+            late_updates=options.late_updates,
+            refine_steps=options.refine_steps,
             recordings_dir=str(recordings_dir),
         )
         self._run_view = RunView(server, prepared.urdf, prepared.scene.robot.finger_opening)
@@ -246,10 +248,12 @@ class RunPanel:
         name = c.planner.value
         options = dataclasses.replace(
             self._options,
-            samples=int(c.samples.value),
+            samples=bounded(c.samples),
             seed=int(c.seed.value),
             scale=float(c.scale.value),
-            steps=int(c.steps.value),
+            steps=bounded(c.steps),
+            late_updates=bounded(c.late_updates),
+            refine_steps=bounded(c.refine_steps),
         )
         c.step_slider.max = options.steps  # the slider scrubs this run's T + 1 records
         self._runs += 1
