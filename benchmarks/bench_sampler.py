@@ -2,6 +2,7 @@
 
     python benchmarks/bench_sampler.py [--runs 3] [--heldout 6] [--mbm 8] [--planners gpd,gpd-7g,pd,waypoint]
                                   [--reference 4] [--device cpu] [--threads 1] [--timing-steps T]
+                                  [--late-updates L] [--refine-steps R]
 
 Problems: the first ``--heldout`` of each held-out family (scenes/heldout) and the first
 ``--mbm`` of each MotionBenchMaker set (../shared/benchmarks, when present). For each
@@ -23,6 +24,9 @@ processes on a loaded machine do not inflate (with one thread; with more it coun
 MPD denoise waypoints in T = 256 steps): the shipped networks were trained with T = 64, so beyond that they
 are called at timesteps they never saw and the samples mean nothing. Only the time is measured, which a
 network trained with T steps of the same architecture would take too.
+
+``--late-updates`` and ``--refine-steps`` are the sampler's levers, with the planners' defaults; their
+extra guidance steps count in the denoising time, not in the steps that the per-step figures divide by.
 """
 
 from __future__ import annotations
@@ -39,7 +43,16 @@ from gpd_viz.costs import PRESETS, guide_costs_and_collisions, guide_costs_and_g
 from gpd_viz.diffusion.schedule import cosine_schedule
 from gpd_viz.importers import load_problems
 from gpd_viz.kernel import guide as cost_kernel
-from gpd_viz.planners import PLANNERS, Context, Options, ProblemError, diffusion_steps, load_model
+from gpd_viz.planners import (
+    PLANNERS,
+    SAMPLER_FLAGS,
+    Context,
+    Options,
+    ProblemError,
+    add_sampler_arguments,
+    diffusion_steps,
+    load_model,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCHMARKS = ROOT.parent / "shared" / "benchmarks" / "motionbenchmaker"
@@ -137,7 +150,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--timing-steps", type=int, default=None, help="time T-step sampling (samples meaningless)")
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="cpu: this process's CPU seconds")
+    add_sampler_arguments(parser)
     args = parser.parse_args()
+    levers = {name: getattr(args, name) for _, name, _, _ in SAMPLER_FLAGS}
     global CLOCK
     CLOCK = Clock(args.clock)
     if args.timing_steps is not None:
@@ -151,7 +166,10 @@ def main() -> None:
             contexts.append(Context.build(problem.scene, device=args.device))
         except ProblemError:
             continue
-    print(f"{len(contexts)} valid problems, {args.runs} seeds each, {args.device}, {torch.get_num_threads()} thread(s)")
+    print(
+        f"{len(contexts)} valid problems, {args.runs} seeds each, {args.device}, {torch.get_num_threads()} thread(s), "
+        + ", ".join(f"{name} {value}" for name, value in levers.items())
+    )
     for name in args.planners.split(","):
         planner = PLANNERS[name]
         net = load_model(planner.space, Options(device=args.device)).net
@@ -165,7 +183,7 @@ def main() -> None:
                 for seed in range(args.runs):
                     sync(args.device)
                     start = CLOCK.now()
-                    steps = list(diffusion_steps(planner, context, Options(seed=seed, device=args.device)))
+                    steps = list(diffusion_steps(planner, context, Options(seed=seed, device=args.device, **levers)))
                     sync(args.device)
                     totals.append(CLOCK.now() - start)
                     step_count += len(steps)

@@ -433,8 +433,8 @@ def test_run_options_know_a_checkpoint_by_its_content_not_its_path(tmp_path):
 def test_records_read_back_as_written_and_a_record_missing_a_field_is_refused(tmp_path):
     records = [rec("gpd", "a", "1", True), dataclasses.replace(rec("gpd", "a", "2", False), replay="python -m x")]
     path = tmp_path / "run.json"
-    write_run(path, records, {"samples": 4})
-    assert read_run(path) == (records, {"samples": 4})
+    write_run(path, records, run_options(Options(samples=4)))
+    assert read_run(path) == (records, run_options(Options(samples=4)))
     data = json.loads(path.read_text())
     del data["records"][1]["replay"]
     data["records"][1]["note"] = "?"

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -44,6 +45,7 @@ def test_records_are_read_and_what_cannot_be_opened_is_named(records_file):
     gpds = failures.entries[2]
     assert gpds.app_planner == "gpd" and gpds.samples == 32 and (ROOT / gpds.scene).exists()
     assert failures.entries[1].app_planner is None  # the app does not run rrt-connect
+    assert (gpds.late_updates, gpds.refine_steps) == (1, 0)  # a replay naming no levers ran without them
     assert len(failures.notes) == 3
     assert any("missing here (e.g. /elsewhere/scenes/" in note for note in failures.notes)
     assert any("without a replay command" in note for note in failures.notes)
@@ -69,3 +71,12 @@ def test_a_file_that_is_not_records_is_named(tmp_path, text, message):
         timeout=120,
     )
     assert done.returncode != 0 and f"--records {path}" in done.stderr
+
+
+def test_a_failure_opens_with_the_levers_its_run_had(tmp_path):
+    path = write_failure_records(tmp_path / "records.json")
+    data = json.loads(path.read_text())
+    data["records"][0]["replay"] += " --late-updates 2 --refine-steps 16"
+    path.write_text(json.dumps(data))
+    first = read_failures(path, ROOT).entries[0]
+    assert (first.planner, first.late_updates, first.refine_steps) == ("gpd", 2, 16)

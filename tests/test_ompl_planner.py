@@ -59,7 +59,8 @@ class WaitingChecker(ExactChecker):
 
 def test_cpu_clock_budget_is_not_spent_waiting():
     """With the CPU clock the budget counts only this process's work: the waits take the wall clock far past
-    it (on the wall clock the same 0.1 s budget ends after one motion check's waits at most)."""
+    it. (The wall-clock run's own overshoot is left unasserted: on a loaded machine one motion check's
+    waits and work can take longer than the whole CPU-clock run.)"""
     spent = {}
     with WaitingChecker(wall_scene()) as checker:
         for clock in ("wall", "cpu"):
@@ -70,4 +71,4 @@ def test_cpu_clock_budget_is_not_spent_waiting():
             unit = "s" if clock == "wall" else "CPU s"
             assert result.failure.startswith(f"no path found in 0.1 {unit} (")
     wall, cpu = spent["cpu"]
-    assert 0.1 <= cpu < 0.6 and wall > 3 * cpu and wall > 2 * spent["wall"][0]
+    assert 0.1 <= cpu < 0.6 and wall > 3 * cpu

@@ -103,13 +103,12 @@ class Controls:
 
     def _add_levers(self, late_updates: int, refine_steps: int) -> None:
         hints = {name: text for _, name, _, text in SAMPLER_FLAGS}
-        with self._gui.add_folder("Sampler", expand_by_default=False):
-            self.late_updates = self._gui.add_number(
-                "Late updates", late_updates, min=1, max=MAX_LATE_UPDATES, step=1, hint=hints["late_updates"]
-            )
-            self.refine_steps = self._gui.add_number(
-                "Refine steps", refine_steps, min=0, max=MAX_REFINE_STEPS, step=1, hint=hints["refine_steps"]
-            )
+        self.late_updates = self._gui.add_number(
+            "Late updates", late_updates, min=1, max=MAX_LATE_UPDATES, step=1, hint=hints["late_updates"]
+        )
+        self.refine_steps = self._gui.add_number(
+            "Refine steps", refine_steps, min=0, max=MAX_REFINE_STEPS, step=1, hint=hints["refine_steps"]
+        )
 
     def _add_step(self, steps: int) -> None:
         gui = self._gui

@@ -136,6 +136,12 @@ class RunPanel:
             return self._exact
 
     @property
+    def run_options(self) -> Options:
+        """The options of the run on show (before any run: the app's)."""
+        with self._lock:
+            return self._run_options
+
+    @property
     def focus(self) -> tuple[int, int] | None:
         """The (guide, sample) drawn alone, or None while all samples are on show."""
         with self._lock:

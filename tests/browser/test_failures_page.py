@@ -22,6 +22,7 @@ def test_the_failures_folder_opens_filters_and_steps(browser, tmp_path):
         page.get_by_text(f"Scene: {first[0].problem}").first.wait_for()
         page.get_by_text("ready to Run as gpd").first.wait_for()
         assert page.get_by_label("Seed", exact=True).input_value() == str(first[0].seed)
+        assert page.get_by_label("Refine steps", exact=True).input_value() == "0"  # as that benchmark ran
         # a filter narrows the list; Next opens its failure
         choose(page, "By reason", "no stitch")
         page.get_by_text("1 failure(s) match").wait_for()

@@ -25,6 +25,7 @@ from gpd_viz.planners import Context, Options
 from gpd_viz.scene import load_scene
 from gpd_viz.viz import run_panel
 from gpd_viz.viz.app import App
+from gpd_viz.viz.controls import MAX_LATE_UPDATES
 from gpd_viz.viz.scene_view import prepare
 from utils import RUN_TIMEOUT, SMALL_VIEWPORT, choose, free_port, needs_chromium, open_page, shown_joints, wait_until
 
@@ -244,3 +245,22 @@ def test_scene_switch_during_play_with_two_clients(served, pages, monkeypatch, c
         np.testing.assert_allclose(shown_joints(app.scene_view.robot), new_start, atol=1e-5)
         time.sleep(0.3)
     assert senders.not_drawing() == {}, senders.threads
+
+
+@needs_chromium
+@pytest.mark.slow
+def test_the_sampler_levers_come_from_the_page_within_their_bounds(served, pages, clean):
+    """A browser may send any number: the run takes the levers clamped to the controls' bounds."""
+    app, _, _ = served
+    page = pages[0]
+    page.bring_to_front()
+    controls = app.run_panel.controls
+    try:
+        page.get_by_label("Late updates", exact=True).fill("99")
+        page.get_by_label("Refine steps", exact=True).fill("-5")
+        wait_until(lambda: controls.late_updates.value != 1 and controls.refine_steps.value != 32, "the new levers")
+        run_in(page, app)
+        options = app.run_panel.run_options
+        assert (options.late_updates, options.refine_steps) == (MAX_LATE_UPDATES, 0)
+    finally:
+        controls.late_updates.value, controls.refine_steps.value = 1, 32
