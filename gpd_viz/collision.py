@@ -27,8 +27,8 @@ import torch
 from ._silence import import_pybullet
 from .geometry import Shapes, signed_distance, sphere_signed_distance
 from .kernel import BOX, CYLINDER, SPHERE, KernelChecker
-from .robot import ARM_JOINTS, Robot
-from .scene import DEFAULT_GOAL_LINK, FINGER_JOINTS, Attached, Box, Cylinder, Scene, Sphere
+from .robot import Robot
+from .scene import DEFAULT_GOAL_LINK, Attached, Box, Cylinder, Scene, Sphere
 
 MAX_STEP = 0.01  # rad: the densest joint step between checked configurations
 LIMIT_TOL = 1e-6  # rad: float rounding allowed at the joint limits
@@ -156,8 +156,8 @@ class ExactChecker:
             self._link_names[j] = info.link_name.decode()
             parents[j] = info.parent_index
             joints[info.name.decode()] = j
-        self._arm = [joints[name] for name in ARM_JOINTS]
-        for name in FINGER_JOINTS:
+        self._arm = [joints[name] for name in self.robot.joint_names]
+        for name in self.robot.chain.fingers:
             if name in joints:
                 pb.resetJointState(self.body, joints[name], scene.robot.finger_opening, physicsClientId=c)
         self._disable_adjacent(parents)
@@ -242,9 +242,10 @@ class ExactChecker:
         q = np.asarray(q, dtype=np.float64)
         if not np.isfinite(q).all():
             return "joint values are not finite"
-        for i in range(7):
+        names = self.robot.joint_names
+        for i, name in enumerate(names):
             if q[i] < self._lower[i] - LIMIT_TOL or q[i] > self._upper[i] + LIMIT_TOL:
-                return f"joint limit: {ARM_JOINTS[i]} = {q[i]:.4f} outside [{self._lower[i]:.4f}, {self._upper[i]:.4f}]"
+                return f"joint limit: {name} = {q[i]:.4f} outside [{self._lower[i]:.4f}, {self._upper[i]:.4f}]"
         return None
 
     def collision(self, q) -> str | None:

@@ -4,7 +4,7 @@ The kinematic tree is read with pytorch-kinematics from ``franka_panda/panda.urd
 of ``pybullet_data`` (the same file pybullet and viser load), and becomes a
 :class:`~gpd_viz.kernel.KernelRobot`: the description that the compiled kernel reads
 and that this class takes its own constants from. Forward kinematics is then
-evaluated by a fused loop over the tree's 13 frames on ``(..., 7)`` joint batches:
+evaluated by a fused loop over the tree's frames (13 for the Panda) on ``(..., D)`` joint batches:
 one 4x4 product per frame, so a call costs about the same for 1 or 5,000
 configurations, and it is differentiable. ``tests/test_robot.py`` checks it
 against ``pytorch_kinematics.Chain.forward_kinematics`` and against pybullet.
@@ -54,13 +54,61 @@ class _Frame:
     origin: tuple  # 4x4 joint origin in the parent frame (nested tuples)
     kind: str  # "fixed", "revolute" or "prismatic"
     axis: tuple[float, float, float]
-    arm_index: int  # 0..6 for arm joints, -1 otherwise
+    arm_index: int  # 0..D-1 for arm joints, -1 otherwise
     mimic_finger: bool  # prismatic finger joints follow the set finger opening
 
 
+@dataclass(frozen=True)
+class Chain:
+    """What a URDF's tree gives the planner: the arm's revolute joints from the root to the tool, in that
+    order, their limits, the tool link and the prismatic joints (fingers) that are held at a set opening."""
+
+    joints: tuple[str, ...]
+    limits: tuple[tuple[float, float], ...]
+    tool_link: str
+    fingers: tuple[str, ...]
+
+    @property
+    def dof(self) -> int:
+        return len(self.joints)
+
+
+def read_chain(urdf: str | Path) -> Chain:
+    """The :class:`Chain` of a URDF. ValueError, naming the file and the joint, for a tree the planner
+    cannot use: no revolute joint, a continuous joint or one without finite limits, revolute joints on two
+    branches, or a prismatic joint on the arm (prismatic joints below it are fingers)."""
+    return _read_tree(str(urdf))[1]
+
+
+def _tool_link(frames: list[_Frame], last_arm: int) -> str:
+    """The link after the last arm joint, then down fixed joints while the tree does not branch."""
+    k = last_arm
+    while True:
+        children = [i for i, f in enumerate(frames) if f.parent == k]
+        if len(children) != 1 or frames[children[0]].kind != "fixed":
+            return frames[k].name
+        k = children[0]
+
+
+def _kinematics_only(urdf: bytes) -> tuple[str, list[str]]:
+    """The URDF without its transmission and simulator elements, which the kinematics do not use and which
+    pytorch-kinematics' parser fails on in some robots' files (xArm's ``<mechanicalReduction>``), and the
+    names of its continuous joints (which that parser reads as revolute)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(urdf)
+    except ET.ParseError as e:
+        raise ValueError(f"not XML ({e})") from None
+    for child in [c for c in root if c.tag in ("transmission", "gazebo")]:
+        root.remove(child)
+    continuous = [j.get("name", "?") for j in root.iter("joint") if j.get("type") == "continuous"]
+    return ET.tostring(root, encoding="unicode"), continuous
+
+
 @functools.lru_cache(maxsize=8)
-def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], tuple[tuple[float, float], ...]]:
-    """Frames in topological order and the arm joint limits, parsed once per file."""
+def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], Chain]:
+    """Frames in topological order and the chain, parsed once per file."""
     import logging
 
     import pytorch_kinematics as pk
@@ -70,18 +118,34 @@ def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], tuple[tuple[float, float]
         data = Path(urdf).read_bytes()
     except OSError as e:
         raise FileNotFoundError(f"{urdf}: cannot read robot URDF ({e.strerror or e})") from None
-    with silenced():  # the parser prints a line per URDF tag it does not know
-        chain = pk.build_chain_from_urdf(data).to(dtype=torch.float64)
+    try:
+        text, continuous = _kinematics_only(data)
+        with silenced():  # the parser prints a line per URDF tag it does not know
+            chain = pk.build_chain_from_urdf(text).to(dtype=torch.float64)
+    except Exception as e:  # the parser's own errors have no common base
+        raise ValueError(f"{urdf}: cannot read the URDF's kinematic tree ({type(e).__name__}: {e})") from None
+    if continuous:
+        raise ValueError(
+            f"{urdf}: continuous joint(s) {', '.join(map(repr, continuous))}: the planner needs a finite range "
+            "for every joint (make it revolute, with <limit lower=... upper=...>)"
+        )
     frames: list[_Frame] = []
-    limits: dict[str, tuple[float, float]] = {}
+    joints: list[tuple[str, tuple[float, float], int]] = []  # name, limits, frame index
+    fingers: list[str] = []
 
     def visit(frame, parent: int) -> None:
         joint = frame.joint
         origin = torch.eye(4, dtype=torch.float64) if joint.offset is None else joint.offset.get_matrix()[0]
         kind = joint.joint_type
-        arm_index = ARM_JOINTS.index(joint.name) if joint.name in ARM_JOINTS else -1
-        if arm_index >= 0:
-            limits[joint.name] = tuple(float(v) for v in joint.limits)
+        arm_index = -1
+        if kind == "revolute":
+            limits = tuple(float(v) for v in joint.limits) if joint.limits is not None else (-np.inf, np.inf)
+            if not all(np.isfinite(limits)) or limits[0] >= limits[1]:
+                raise ValueError(f"{urdf}: joint {joint.name!r} has no finite range (limits {limits})")
+            arm_index = len(joints)
+            joints.append((joint.name, limits, len(frames)))
+        elif kind == "prismatic":
+            fingers.append(joint.name)
         axis = tuple(float(a) for a in joint.axis) if kind != "fixed" else (0.0, 0.0, 1.0)
         frames.append(
             _Frame(frame.name, parent, tuple(map(tuple, origin.tolist())), kind, axis, arm_index, kind == "prismatic")
@@ -91,10 +155,26 @@ def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], tuple[tuple[float, float]
             visit(child, index)
 
     visit(chain._root, -1)
-    missing = [j for j in ARM_JOINTS if j not in limits]
-    if missing:
-        raise ValueError(f"{urdf}: not a Panda URDF, missing joint(s) {', '.join(missing)}")
-    return tuple(frames), tuple(limits[j] for j in ARM_JOINTS)
+    if not joints:
+        raise ValueError(f"{urdf}: no revolute joint: not an arm the planner can move")
+    for (before, _, a), (name, _, b) in zip(joints, joints[1:]):
+        k = b
+        while k >= 0 and k != a:
+            k = frames[k].parent
+        if k != a:
+            raise ValueError(f"{urdf}: joints {before!r} and {name!r} are on two branches: not a serial arm")
+    k = joints[-1][2]
+    while k >= 0:  # a prismatic joint that moves the arm is not a finger held at an opening
+        if frames[k].kind == "prismatic":
+            raise ValueError(f"{urdf}: prismatic joint above {frames[k].name!r} moves the arm: not supported")
+        k = frames[k].parent
+    chain_of = Chain(
+        joints=tuple(name for name, _, _ in joints),
+        limits=tuple(limits for _, limits, _ in joints),
+        tool_link=_tool_link(frames, joints[-1][2]),
+        fingers=tuple(fingers),
+    )
+    return tuple(frames), chain_of
 
 
 def _fixed_links(frames: tuple[_Frame, ...]) -> set[str]:
@@ -177,9 +257,12 @@ def box_spheres(box: Box) -> tuple[list[list[float]], float]:
 
 
 class Robot:
-    """The Panda arm with a fixed finger opening, on one device and dtype.
+    """A serial arm (the Panda unless ``urdf`` names another) with a fixed finger opening, on one device and
+    dtype.
 
-    Joint batches are ``(..., 7)`` in ``panda_joint1..7`` order, radians. ``spheres`` names the sphere file
+    Joint batches are ``(..., D)`` in the order of :attr:`joint_names` (the URDF's revolute joints from the
+    root to the tool: ``panda_joint1..7``), radians; :attr:`tool_link` is the link after the last joint and
+    the fixed joints below it (``panda_hand``). ``spheres`` names the sphere file
     (:mod:`gpd_viz.sphere_fit`); without it, ``$GPD_VIZ_SPHERES`` or the shipped ``SPHERES_FILE``.
     """
 
@@ -198,13 +281,16 @@ class Robot:
         self.finger_opening = float(finger_opening)
         self.attached = tuple(attached)
         self.device, self.dtype = torch.device(device or "cpu"), dtype
-        frames, limits = _read_tree(str(self.urdf))
+        frames, self.chain = _read_tree(str(self.urdf))
         self._frames = frames
         self.link_names: list[str] = [f.name for f in frames]
-        self.kernel_robot = self._describe(frames, limits)
+        self.joint_names: tuple[str, ...] = self.chain.joints
+        self.dof = self.chain.dof
+        self.tool_link = self.chain.tool_link
+        self.kernel_robot = self._describe(frames, self.chain.limits)
         kr, opts = self.kernel_robot, dict(dtype=dtype, device=self.device)
-        self.lower = torch.tensor(kr.lower, **opts)  # (7,)
-        self.upper = torch.tensor(kr.upper, **opts)  # (7,)
+        self.lower = torch.tensor(kr.lower, **opts)  # (D,)
+        self.upper = torch.tensor(kr.upper, **opts)  # (D,)
         self.sphere_link = torch.tensor(kr.sphere_frame, dtype=torch.long, device=self.device)  # (S,)
         self.sphere_local = torch.tensor(kr.sphere_center, **opts)  # (S, 3) in the link frame
         self.sphere_radii = torch.tensor(kr.sphere_radius, **opts)  # (S,)
@@ -296,7 +382,7 @@ class Robot:
     # ------------------------------------------------------------------ limits
 
     def within_limits(self, q: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
-        """(..., 7) -> (...) bool: every joint within [lower - tol, upper + tol]."""
+        """(..., D) -> (...) bool: every joint within [lower - tol, upper + tol]."""
         return ((q >= self.lower - tol) & (q <= self.upper + tol)).all(-1)
 
     def clamp(self, q: torch.Tensor) -> torch.Tensor:
@@ -316,11 +402,11 @@ class Robot:
     # ------------------------------------------------------------------ kinematics
 
     def _forward(self, q: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """(N, 7) -> per frame (R (N, 3, 3), p (N, 3)) in the world frame (compiled twin:
+        """(N, D) -> per frame (R (N, 3, 3), p (N, 3)) in the world frame (compiled twin:
         :func:`gpd_viz.kernel.fk.forward`)."""
         out: list[tuple[torch.Tensor, torch.Tensor]] = []
         n = q.shape[0]
-        cos, sin = torch.cos(q)[:, :, None], torch.sin(q)[:, :, None]  # (N, 7, 1)
+        cos, sin = torch.cos(q)[:, :, None], torch.sin(q)[:, :, None]  # (N, D, 1)
         for parent, joint, rot, pos, basis_t in self._steps:
             if parent < 0:
                 out.append((rot.expand(n, 3, 3), pos.expand(n, 3)))
@@ -337,12 +423,12 @@ class Robot:
         return out
 
     def _flat(self, q: torch.Tensor) -> torch.Tensor:
-        if q.shape[-1] != 7:
-            raise ValueError(f"expected joint batches of shape (..., 7), got {tuple(q.shape)}")
-        return q.reshape(-1, 7).to(device=self.device, dtype=self.dtype)
+        if q.shape[-1] != self.dof:
+            raise ValueError(f"expected joint batches of shape (..., {self.dof}), got {tuple(q.shape)}")
+        return q.reshape(-1, self.dof).to(device=self.device, dtype=self.dtype)
 
     def link_transforms(self, q: torch.Tensor) -> torch.Tensor:
-        """World transforms of all links: (..., 7) -> (..., L, 4, 4), in ``link_names`` order."""
+        """World transforms of all links: (..., D) -> (..., L, 4, 4), in ``link_names`` order."""
         frames = self._forward(self._flat(q))
         r = torch.stack([f[0] for f in frames], dim=1)  # (N, L, 3, 3)
         p = torch.stack([f[1] for f in frames], dim=1)  # (N, L, 3)
@@ -350,13 +436,13 @@ class Robot:
         t = torch.cat([torch.cat([r, p[..., None]], dim=-1), bottom], dim=-2)
         return t.reshape(*q.shape[:-1], len(frames), 4, 4)
 
-    def link_pose(self, q: torch.Tensor, link: str = "panda_hand") -> torch.Tensor:
-        """(..., 7) -> (..., 4, 4) world transform of one link."""
+    def link_pose(self, q: torch.Tensor, link: str | None = None) -> torch.Tensor:
+        """(..., D) -> (..., 4, 4) world transform of one link (default: the tool link)."""
         # A copy, not a view: a view would keep every link's transforms alive as long as this one link's.
-        return self.link_transforms(q)[..., self.link_index(link), :, :].clone()
+        return self.link_transforms(q)[..., self.link_index(link or self.tool_link), :, :].clone()
 
     def held_poses(self, q: torch.Tensor) -> torch.Tensor:
-        """World poses of the held boxes: (..., 7) -> (..., A, 4, 4), in ``attached`` order.
+        """World poses of the held boxes: (..., D) -> (..., A, 4, 4), in ``attached`` order.
 
         Each is its link's pose times the box's pose in that link's frame.
         """
@@ -373,20 +459,21 @@ class Robot:
         return local
 
     def spheres(self, q: torch.Tensor) -> torch.Tensor:
-        """World centres of the collision spheres: (..., 7) -> (..., S, 3); radii in ``sphere_radii``."""
+        """World centres of the collision spheres: (..., D) -> (..., S, 3); radii in ``sphere_radii``."""
         frames = self._forward(self._flat(q))
         centers = torch.cat(
             [frames[i][0] @ local + frames[i][1][..., None] for i, local in self._sphere_groups], dim=-1
         )
         return centers.transpose(-1, -2).reshape(*q.shape[:-1], -1, 3)
 
-    def jacobian(self, q: torch.Tensor, link: str = "panda_hand") -> tuple[torch.Tensor, torch.Tensor]:
-        """Geometric Jacobian of ``link``: (..., 7) -> (pose (..., 4, 4), J (..., 6, 7)), rows (v, w).
+    def jacobian(self, q: torch.Tensor, link: str | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Geometric Jacobian of ``link`` (default: the tool link): (..., D) -> (pose (..., 4, 4), J (..., 6, D)),
+        rows (v, w).
 
         For revolute joint i with world axis z_i through p_i: J_i = [z_i x (p - p_i); z_i].
         """
         t = self.link_transforms(q)
-        pose = t[..., self.link_index(link), :, :]
+        pose = t[..., self.link_index(link or self.tool_link), :, :]
         cols = []
         for f_index, f in enumerate(self._frames):
             if f.arm_index < 0:

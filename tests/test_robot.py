@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -6,13 +7,22 @@ import torch
 
 from gpd_viz._silence import import_pybullet, silenced
 from gpd_viz.geometry import matrix_to_quaternion_xyzw
-from gpd_viz.robot import FINE_SPHERES_FILE, SPHERES_FILE, Robot, panda_urdf_path
+from gpd_viz.robot import FINE_SPHERES_FILE, SPHERES_FILE, Robot, panda_urdf_path, read_chain
 from gpd_viz.sphere_fit import EXCESS, collision_hulls, excess_of
 
 
 def random_q(robot, n, seed=0):
     g = torch.Generator().manual_seed(seed)
-    return robot.lower + (robot.upper - robot.lower) * torch.rand(n, 7, generator=g, dtype=robot.dtype)
+    return robot.lower + (robot.upper - robot.lower) * torch.rand(n, robot.dof, generator=g, dtype=robot.dtype)
+
+
+def other_arm(name: str) -> Path:
+    import pybullet_data
+
+    return Path(pybullet_data.getDataPath()) / name
+
+
+XARM6, IIWA = "xarm/xarm6_robot.urdf", "kuka_iiwa/model.urdf"
 
 
 def test_fk_matches_pytorch_kinematics():
@@ -139,3 +149,78 @@ def test_unknown_links_are_named():
 def test_bad_urdf_path():
     with pytest.raises(FileNotFoundError, match="nowhere.urdf"):
         Robot("nowhere.urdf")
+
+
+def test_the_chain_comes_from_the_urdf():
+    panda = read_chain(panda_urdf_path())
+    assert panda.joints == tuple(f"panda_joint{i}" for i in range(1, 8))
+    assert (panda.tool_link, panda.fingers) == ("panda_hand", ("panda_finger_joint1", "panda_finger_joint2"))
+    assert panda.limits[3] == (-3.1416, 0.0)  # the URDF's: joint 4 bends one way only
+    xarm = read_chain(other_arm(XARM6))  # its file has transmissions that the kinematics parser cannot read
+    assert (xarm.dof, xarm.joints[-1], xarm.tool_link, xarm.fingers) == (6, "joint6", "link6", ())
+    iiwa = read_chain(other_arm(IIWA))
+    assert (iiwa.dof, iiwa.tool_link) == (7, "lbr_iiwa_link_7")
+    robot = Robot()
+    assert (robot.joint_names, robot.dof, robot.tool_link) == (panda.joints, 7, "panda_hand")
+
+
+@pytest.mark.parametrize("name", [XARM6, IIWA])
+def test_fk_of_other_arms_matches_pybullet(name, tmp_path):
+    """Another arm's tree, posed by its own joints: every link where pybullet puts it."""
+    pb = import_pybullet()
+    chain = read_chain(other_arm(name))
+    spheres = {chain.tool_link: [{"center": [0.0, 0.0, 0.0], "radius": 0.05}]}
+    (tmp_path / "spheres.json").write_text(json.dumps({"obstacle_spheres": spheres, "self_spheres": spheres}))
+    robot = Robot(other_arm(name), dtype=torch.float64, spheres=tmp_path / "spheres.json")
+    client = pb.connect(pb.DIRECT)
+    try:
+        with silenced():
+            body = pb.loadURDF(str(other_arm(name)), useFixedBase=True, physicsClientId=client)
+        joints = [
+            pb.getJointInfo(body, j, physicsClientId=client)
+            for j in range(pb.getNumJoints(body, physicsClientId=client))
+        ]
+        by_name = {info[1].decode(): j for j, info in enumerate(joints)}
+        links = {info[12].decode(): j for j, info in enumerate(joints)}
+        for q in random_q(robot, 10, seed=2):
+            for joint, v in zip(robot.joint_names, q.tolist()):
+                pb.resetJointState(body, by_name[joint], v, physicsClientId=client)
+            ours = robot.link_transforms(q)
+            for link, j in links.items():
+                state = pb.getLinkState(body, j, computeForwardKinematics=True, physicsClientId=client)
+                assert np.allclose(ours[robot.link_index(link)][:3, 3].numpy(), state[4], atol=1e-6), link
+        assert robot.link_pose(q).shape == (4, 4) and robot.jacobian(q)[1].shape == (6, chain.dof)
+    finally:
+        pb.disconnect(client)
+
+
+def test_a_urdf_the_planner_cannot_use_is_named(tmp_path):
+    text = other_arm(XARM6).read_text()
+    continuous = tmp_path / "continuous.urdf"
+    continuous.write_text(
+        text.replace('<joint name="joint1" type="revolute">', '<joint name="joint1" type="continuous">')
+    )
+    with pytest.raises(ValueError, match="continuous.urdf: continuous joint.s. 'joint1': the planner needs a finite"):
+        read_chain(continuous)
+    sliding = tmp_path / "sliding.urdf"
+    sliding.write_text(text.replace('<joint name="joint2" type="revolute">', '<joint name="joint2" type="prismatic">'))
+    with pytest.raises(ValueError, match="sliding.urdf: prismatic joint above 'link2' moves the arm"):
+        read_chain(sliding)
+    fixed = tmp_path / "fixed.urdf"
+    fixed.write_text(text.replace('type="revolute"', 'type="fixed"'))
+    with pytest.raises(ValueError, match="fixed.urdf: no revolute joint"):
+        read_chain(fixed)
+    broken = tmp_path / "broken.urdf"
+    broken.write_text(text[: len(text) // 2])
+    with pytest.raises(ValueError, match="broken.urdf: cannot read the URDF's kinematic tree"):
+        read_chain(broken)
+    # Two arms on one base: revolute joints on two branches.
+    panda = panda_urdf_path().read_text()
+    extra = (
+        '<link name="second_arm"/><joint name="second_joint" type="revolute"><parent link="panda_link0"/>'
+        '<child link="second_arm"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+    )
+    two = tmp_path / "two.urdf"
+    two.write_text(panda.replace("</robot>", extra + "</robot>"))
+    with pytest.raises(ValueError, match="are on two branches: not a serial arm"):
+        read_chain(two)
