@@ -28,7 +28,7 @@ from ._silence import import_pybullet
 from .geometry import Shapes, signed_distance, sphere_signed_distance
 from .kernel import BOX, CYLINDER, SPHERE, KernelChecker
 from .robot import Robot
-from .scene import DEFAULT_GOAL_LINK, Attached, Box, Cylinder, Scene, Sphere
+from .scene import Attached, Box, Cylinder, Scene, Sphere
 
 MAX_STEP = 0.01  # rad: the densest joint step between checked configurations
 LIMIT_TOL = 1e-6  # rad: float rounding allowed at the joint limits
@@ -111,8 +111,8 @@ def densify(path: np.ndarray, max_step: float = MAX_STEP) -> tuple[np.ndarray, n
     between samples. Returns the samples (K, 7) and, for each, the index of the path
     segment it lies on (the waypoint it starts from)."""
     path = np.asarray(path, dtype=np.float64)
-    if path.ndim != 2 or path.shape[1] != 7 or len(path) == 0:
-        raise ValueError(f"a path must have shape (H, 7), got {path.shape}")
+    if path.ndim != 2 or len(path) == 0:
+        raise ValueError(f"a path must have shape (H, joints), got {path.shape}")
     if len(path) == 1:
         return path.copy(), np.zeros(1, dtype=np.int64)
     # the 1e-9 keeps float noise (0.3 / 0.01 = 30.000000000000004) from adding a step
@@ -240,6 +240,8 @@ class ExactChecker:
 
     def limit_violation(self, q) -> str | None:
         q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self.robot.dof,):
+            return f"expected {self.robot.dof} joint values, got shape {q.shape}"
         if not np.isfinite(q).all():
             return "joint values are not finite"
         names = self.robot.joint_names
@@ -295,7 +297,10 @@ class ExactChecker:
         return self.limit_violation(q) or self.collision(q)
 
     def check_path(self, path, max_step: float = MAX_STEP) -> Verdict:
-        """Judge a joint path (H, 7): limits and collisions, densely interpolated."""
+        """Judge a joint path (H, D): limits and collisions, densely interpolated."""
+        path = np.asarray(path, dtype=np.float64)
+        if path.ndim != 2 or path.shape[1] != self.robot.dof:
+            raise ValueError(f"a path must have shape (H, {self.robot.dof}), got {path.shape}")
         samples, segment = densify(path, max_step)
         for k, q in enumerate(samples):
             problem = self.config_problem(q)
@@ -556,7 +561,7 @@ def _self_pairs_cpu(
     i, j = i[far] + first, j[far] + first
     generator = torch.Generator().manual_seed(0)
     lower, upper = robot.lower, robot.upper
-    q = lower + (upper - lower) * torch.rand(SELF_PAIR_SAMPLES, 7, generator=generator, dtype=lower.dtype)
+    q = lower + (upper - lower) * torch.rand(SELF_PAIR_SAMPLES, robot.dof, generator=generator, dtype=lower.dtype)
     with torch.no_grad():
         c = robot.spheres(q)
         r = robot.sphere_radii
@@ -570,7 +575,7 @@ def _chain_ranks(robot: Robot) -> dict[int, int]:
     (panda_link0..7 and panda_hand: 0..8). Links off that chain (the fingers) rank with the chain link
     they hang from."""
     parents = robot.link_parents
-    chain = [robot.link_index(DEFAULT_GOAL_LINK)]
+    chain = [robot.link_index(robot.tool_link)]
     while parents[chain[-1]] >= 0:
         chain.append(parents[chain[-1]])
     with_spheres = set(robot.sphere_link[robot.self_first :].tolist())

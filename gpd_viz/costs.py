@@ -132,7 +132,7 @@ def guide_costs_and_gradient(
     """The terms of :func:`guide_costs_and_collisions`, the colliding flags (G, N) and, with ``with_grad``,
     the gradient of each trajectory's total cost with respect to its waypoints, d total / d q (G, N, H, 7).
     Nothing is differentiable: the gradient is computed, not recorded."""
-    _check_shape(guides, q)
+    _check_shape(guides, q, checker.robot.dof)
     if q.device.type != "cpu":
         return reference_costs_and_gradient(checker, guides, q, with_grad)
     settings = guide_kernel.GuideSettings(
@@ -164,13 +164,15 @@ def warm_up() -> None:
     scene = Scene(
         "warm-up", (Box("box", (0.5, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0), (0.1, 0.1, 0.1)),), READY, JointGoal(READY)
     )
-    q = torch.tensor(READY).expand(1, 1, 2, 7)
+    q = torch.tensor(READY).expand(1, 1, 2, len(READY))
     guide_costs_and_gradient(SphereChecker(scene, Robot()), PRESETS["1g"], q)
 
 
-def _check_shape(guides: tuple[Guide, ...], q: torch.Tensor) -> None:
-    if q.ndim != 4 or q.shape[0] != len(guides) or q.shape[-1] != 7:
-        raise ValueError(f"expected q of shape ({len(guides)}, N, H, 7) for {len(guides)} guides, got {tuple(q.shape)}")
+def _check_shape(guides: tuple[Guide, ...], q: torch.Tensor, dof: int) -> None:
+    if q.ndim != 4 or q.shape[0] != len(guides) or q.shape[-1] != dof:
+        raise ValueError(
+            f"expected q of shape ({len(guides)}, N, H, {dof}) for {len(guides)} guides, got {tuple(q.shape)}"
+        )
 
 
 def _penetration(
@@ -200,7 +202,7 @@ def _costs(
     checker: SphereChecker, guides: tuple[Guide, ...], q: torch.Tensor, with_collisions: bool
 ) -> tuple[dict[str, torch.Tensor], torch.Tensor | None]:
     """The terms and, with ``with_collisions``, the colliding flags (compiled twin: :mod:`gpd_viz.kernel.guide`)."""
-    _check_shape(guides, q)
+    _check_shape(guides, q, checker.robot.dof)
     robot = checker.robot
     g, n = q.shape[:2]
     spheres = robot.spheres(q)  # (G, N, H, S, 3): the obstacle spheres, then the self set

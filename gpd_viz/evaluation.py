@@ -35,8 +35,9 @@ def judge(context: Context, path: np.ndarray | None) -> str | None:
     if path is None:
         return "no path"
     path = np.asarray(path, dtype=np.float64)
-    if path.ndim != 2 or path.shape[1] != 7 or len(path) < 2:
-        return f"path has shape {path.shape}, expected (K >= 2, 7)"
+    d = context.robot.dof
+    if path.ndim != 2 or path.shape[1] != d or len(path) < 2:
+        return f"path has shape {path.shape}, expected (K >= 2, {d})"
     if not np.isfinite(path).all():
         return "path has non-finite values"
     if np.abs(path[0] - context.start).max() > 1e-6:

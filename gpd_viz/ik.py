@@ -30,7 +30,7 @@ class IKError(RuntimeError):
 
 @dataclass(frozen=True)
 class IKOptions:
-    link: str = "panda_hand"  # the link that reaches the pose
+    link: str | None = None  # the link that reaches the pose (None: the robot's tool link)
     num_seeds: int = 64  # seeds per target: the given ones, then random ones within limits
     iterations: int = 150
     pos_tol: float = 1e-3  # m
@@ -55,7 +55,7 @@ def solve(
     Raises :class:`IKError` when no seed converges, or when none of the solutions is valid.
     """
     found = solutions(robot, position, quaternion_xyzw, seeds=seeds, generator=generator, options=options)
-    link = options.link
+    link = options.link or robot.tool_link
     if found.shape[0] == 0:
         raise IKError(
             f"no IK solution for {link} at position {list(map(float, position))} "
@@ -86,7 +86,7 @@ def solutions(
     opts: dict[str, Any] = dict(dtype=robot.dtype, device=robot.device)
     position = torch.as_tensor(position, **opts)[None]
     quaternion = torch.as_tensor(quaternion_xyzw, **opts)[None]
-    given = None if seeds is None else torch.as_tensor(seeds, **opts).reshape(1, -1, 7)
+    given = None if seeds is None else torch.as_tensor(seeds, **opts).reshape(1, -1, robot.dof)
     q, done = solve_batch(robot, position, quaternion, seeds=given, generator=generator, options=options)
     return q[0][done[0]]
 
@@ -106,11 +106,12 @@ def solve_batch(
     """
     opts: dict[str, Any] = dict(dtype=robot.dtype, device=robot.device)
     m = positions.shape[0]
-    given = torch.zeros(m, 0, 7, **opts) if seeds is None else seeds.to(**opts)
+    d = robot.dof
+    given = torch.zeros(m, 0, d, **opts) if seeds is None else seeds.to(**opts)
     count = max(options.num_seeds, given.shape[1])
     # drawn in float32 whatever the IK's dtype, so that a float64 solve starts where a float32 one does
-    random = torch.rand(m, count - given.shape[1], 7, generator=generator, device=robot.device).to(robot.dtype)
-    q = robot.clamp(torch.cat([given, robot.lower + (robot.upper - robot.lower) * random], dim=1)).reshape(-1, 7)
+    random = torch.rand(m, count - given.shape[1], d, generator=generator, device=robot.device).to(robot.dtype)
+    q = robot.clamp(torch.cat([given, robot.lower + (robot.upper - robot.lower) * random], dim=1)).reshape(-1, d)
     target_p = positions.to(**opts).repeat_interleave(count, dim=0)  # (M K, 3)
     target_r = quaternion_xyzw_to_matrix(quaternions_xyzw.to(**opts)).repeat_interleave(count, dim=0)
     damping = DAMPING * torch.eye(6, **opts)
@@ -123,7 +124,7 @@ def solve_batch(
         q = robot.clamp(q + step.clamp(-MAX_STEP, MAX_STEP))
     error = _pose_error(robot.link_pose(q, options.link), target_p, target_r)
     done = (error[:, :3].norm(dim=-1) < options.pos_tol) & (error[:, 3:].norm(dim=-1) < options.rot_tol)
-    return q.reshape(m, count, 7), done.reshape(m, count)
+    return q.reshape(m, count, d), done.reshape(m, count)
 
 
 def _pose_error(pose: torch.Tensor, target_p: torch.Tensor, target_r: torch.Tensor) -> torch.Tensor:

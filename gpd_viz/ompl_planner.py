@@ -72,21 +72,22 @@ def plan(
     if seed is not None:
         util.RNG.setSeed(int(seed) + 1)  # OMPL refuses seed 0
 
-    space = base.RealVectorStateSpace(7)
-    bounds = base.RealVectorBounds(7)
+    d = checker.robot.dof
+    space = base.RealVectorStateSpace(d)
+    bounds = base.RealVectorBounds(d)
     lower, upper = checker.robot.lower.double().cpu().numpy(), checker.robot.upper.double().cpu().numpy()
-    for i in range(7):
+    for i in range(d):
         bounds.setLow(i, float(lower[i]))
         bounds.setHigh(i, float(upper[i]))
     space.setBounds(bounds)
     setup = geometric.SimpleSetup(space)
-    setup.setStateValidityChecker(lambda s: checker.collision([s[i] for i in range(7)]) is None)
+    setup.setStateValidityChecker(lambda s: checker.collision([s[i] for i in range(d)]) is None)
     info = setup.getSpaceInformation()
     info.setStateValidityCheckingResolution(resolution / space.getMaximumExtent())
     states = []
     for q in (start, goal):
         s = space.allocState()
-        for i in range(7):
+        for i in range(d):
             s[i] = float(q[i])
         states.append(s)
     setup.setStartAndGoalStates(states[0], states[1])
@@ -102,7 +103,7 @@ def plan(
     if simplify:
         setup.simplifySolution(_budget(base, clock, simplify_limit))
     solution = setup.getSolutionPath()
-    path = np.array([[solution.getState(k)[i] for i in range(7)] for k in range(solution.getStateCount())])
+    path = np.array([[solution.getState(k)[i] for i in range(d)] for k in range(solution.getStateCount())])
     return PlanResult(path, True, clock.now() - t0)
 
 

@@ -94,8 +94,9 @@ def paths_pass(checker: ExactChecker, paths: np.ndarray) -> np.ndarray:
     skipped), and a configuration several paths share (the pinned start and goal) is checked once.
     """
     paths = np.asarray(paths, dtype=np.float64)
-    if paths.ndim != 3 or paths.shape[-1] != 7:
-        raise ValueError(f"paths must have shape (M, H, 7), got {paths.shape}")
+    d = checker.robot.dof
+    if paths.ndim != 3 or paths.shape[-1] != d:
+        raise ValueError(f"paths must have shape (M, H, {d}), got {paths.shape}")
     verdicts: dict[bytes, bool] = {}
 
     def free(q: np.ndarray) -> bool:

@@ -24,8 +24,16 @@ def test_densify_bounds_the_joint_step():
     assert np.abs(np.diff(samples, axis=0)).max() <= MAX_STEP + 1e-12
     assert np.allclose(samples[0], path[0]) and np.allclose(samples[-1], path[-1])
     assert segment[0] == 0 and segment[-1] == 1 and set(segment) == {0, 1}
-    with pytest.raises(ValueError):
-        densify(np.zeros((3, 6)))
+    assert densify(np.zeros((3, 6)))[0].shape == (3, 6)  # any number of joints
+    with pytest.raises(ValueError, match="a path must have shape"):
+        densify(np.zeros(6))
+
+
+def test_a_path_or_configuration_of_another_arm_is_refused():
+    with ExactChecker(scene_with()) as checker:
+        with pytest.raises(ValueError, match=r"a path must have shape \(H, 7\), got \(3, 6\)"):
+            checker.check_path(np.zeros((3, 6)))
+        assert checker.config_problem(np.zeros(6)) == "expected 7 joint values, got shape (6,)"
 
 
 def test_exact_checker_names_link_and_obstacle():
