@@ -284,9 +284,6 @@ class Robot:
         frames, self.chain = _read_tree(str(self.urdf))
         self._frames = frames
         self.link_names: list[str] = [f.name for f in frames]
-        self.joint_names: tuple[str, ...] = self.chain.joints
-        self.dof = self.chain.dof
-        self.tool_link = self.chain.tool_link
         self.kernel_robot = self._describe(frames, self.chain.limits)
         kr, opts = self.kernel_robot, dict(dtype=dtype, device=self.device)
         self.lower = torch.tensor(kr.lower, **opts)  # (D,)
@@ -378,6 +375,18 @@ class Robot:
             obstacle_spheres=len(obstacle.frame),
             self_first=0 if shared else len(obstacle.frame),
         )
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.chain.joints
+
+    @property
+    def dof(self) -> int:
+        return self.chain.dof
+
+    @property
+    def tool_link(self) -> str:
+        return self.chain.tool_link
 
     # ------------------------------------------------------------------ limits
 

@@ -44,14 +44,14 @@ class Controls:
         samples: int,
         seed: int,
         initial_steps: int,
-        late_updates: int = 1,
-        refine_steps: int = 0,
+        late_updates: int,
+        refine_steps: int,
         recordings_dir: str = "recordings",
     ):
         """The panel's folders; ``steps`` is the model's T, ``initial_steps`` the T a run starts with."""
         self._gui = server.gui
         with self._gui.add_folder("Run"):
-            self._add_run(steps, planner, samples, seed, initial_steps, recordings_dir, (late_updates, refine_steps))
+            self._add_run(steps, planner, samples, seed, initial_steps, late_updates, refine_steps, recordings_dir)
         with self._gui.add_folder("Diffusion step"):
             self._add_step(steps)
         with self._gui.add_folder("Focus"):
@@ -68,8 +68,9 @@ class Controls:
         samples: int,
         seed: int,
         initial_steps: int,
+        late_updates: int,
+        refine_steps: int,
         recordings_dir: str,
-        levers: tuple[int, int],
     ) -> None:
         gui = self._gui
         self.planner = gui.add_dropdown("Planner", APP_PLANNERS, initial_value=planner)
@@ -84,7 +85,7 @@ class Controls:
             hint="the model's training T, or fewer: the schedule is respaced",
         )
         self.seed = gui.add_number("Seed", seed, step=1)
-        self._add_levers(*levers)
+        self._add_levers(late_updates, refine_steps)
         self._guide_folder = gui.add_folder("Guides")
         self.guide_boxes: list[viser.GuiCheckboxHandle] = []
         self.run = gui.add_button("Run", icon=viser.Icon.PLAYER_PLAY, hint="stream every diffusion step")
