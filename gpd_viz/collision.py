@@ -107,8 +107,8 @@ def scene_shapes(scene: Scene, dtype: torch.dtype = torch.float32, device=None) 
 
 
 def densify(path: np.ndarray, max_step: float = MAX_STEP) -> tuple[np.ndarray, np.ndarray]:
-    """Linear interpolation of a joint path (H, 7) so no joint moves more than ``max_step``
-    between samples. Returns the samples (K, 7) and, for each, the index of the path
+    """Linear interpolation of a joint path (H, D) so no joint moves more than ``max_step``
+    between samples. Returns the samples (K, D) and, for each, the index of the path
     segment it lies on (the waypoint it starts from)."""
     path = np.asarray(path, dtype=np.float64)
     if path.ndim != 2 or len(path) == 0:
