@@ -3,7 +3,7 @@
 The app runs in this process (as in tests/browser/test_app_state.py), so the viser scene's nodes are read
 back while a real Chromium tab picks the sample. One app and one short run serve the module:
 gpd-7g (7 guides) with 2 samples per guide and T = 4 on the dresser, whose start sits in a drawer,
-so most final samples collide under pybullet and a few pass.
+so some final samples collide under pybullet and others pass.
 """
 
 from __future__ import annotations
@@ -111,7 +111,8 @@ def test_a_numbered_sample_is_drawn_alone_with_its_verdict(served, page, verdict
     panel = app.run_panel
     passing = [sample for sample, verdict in verdicts.items() if verdict.valid]
     assert passing and len(passing) < len(verdicts), "the run should have free and colliding samples"
-    sample = passing[0]
+    # The box starts at 0 and the page sends no update for a number it already shows: a sample numbered above 0.
+    sample = next(s for s in passing if s != (0, 0))
     number = sample[0] * SAMPLES + sample[1]
     page.get_by_role("textbox", name="Sample #").fill(str(number))  # the choice becomes "sample #" by itself
     focus_on(page, app, sample)
