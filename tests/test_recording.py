@@ -248,3 +248,38 @@ def test_the_blueprint_lays_out_the_debugging_views(recording):
         if "SpatialInformation:target_frame" in e
     ]
     assert targets == [[["tf#/world"]]], targets
+
+
+def test_a_pose_outside_the_limits_is_recorded_where_it_is(tmp_path):
+    """A sample out of its joint limits is drawn as sampled, not clamped onto the limit (its verdict says it
+    is out): joint 1 at 3.3 rad, past its 2.9671 rad limit, is logged as that rotation about z, with no warning."""
+    import warnings
+
+    import numpy as np
+    from rerun.chunk import RrdReader
+
+    from gpd_viz.costs import PRESETS
+    from gpd_viz.planners import Context
+    from gpd_viz.scene import load_scene
+    from gpd_viz.viz.recorder import ROBOT_JOINTS, Recorder
+
+    angles = [0.0, 3.3, -3.3]
+    path = np.zeros((len(angles), 7))
+    path[:, 0] = angles
+    out = tmp_path / "out_of_limits.rrd"
+    with Context.build(load_scene(ROOT / "scenes" / "dresser.json")) as context, warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with Recorder(out, context, PRESETS["1g"]) as recorder:
+            recorder.log_plan(path)
+    link1 = {}  # waypoint -> joint 1's rotation
+    for chunk in RrdReader(out).stream():
+        batch = chunk.to_record_batch()
+        if str(chunk.entity_path) == "/" + ROBOT_JOINTS and "waypoint" in batch.schema.names:
+            rows = zip(
+                batch.column("waypoint").to_pylist(),
+                *(batch.column(f"Transform3D:{name}").to_pylist() for name in ("child_frame", "quaternion")),
+            )
+            link1.update({k: q[0] for k, child, q in rows if child == ["panda_link1"]})
+    link1 = [link1[k] for k in sorted(link1)]
+    expected = [[0.0, 0.0, np.sin(a / 2), np.cos(a / 2)] for a in angles]  # xyzw about the joint's z axis
+    np.testing.assert_allclose(link1, expected, atol=1e-6)

@@ -206,15 +206,16 @@ class Recorder:
         opening = self._context.scene.robot.finger_opening
         values = {name: path[:, i] for i, name in enumerate(ARM_JOINTS)}
         values.update({name: np.full(len(path), opening) for name in FINGER_JOINTS})
+        # Unclamped: a sample outside the limits is shown where the sampler put it (the verdict says it is out).
         for name, joint_values in values.items():
             joint = self._urdf.get_joint_by_name(name)
             if timeline is None:
-                self._rec.log(ROBOT_JOINTS, joint.compute_transform(float(joint_values[0])))
+                self._rec.log(ROBOT_JOINTS, joint.compute_transform(float(joint_values[0]), clamp=False))
             else:
                 self._rec.send_columns(
                     ROBOT_JOINTS,
                     indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(path)))],
-                    columns=joint.compute_transform_columns(joint_values.tolist()),
+                    columns=joint.compute_transform_columns(joint_values.tolist(), clamp=False),
                 )
 
     # ------------------------------------------------------------------ per step
