@@ -27,7 +27,7 @@ import torch
 from ._silence import import_pybullet
 from .geometry import Shapes, signed_distance, sphere_signed_distance
 from .kernel import BOX, CYLINDER, SPHERE, KernelChecker
-from .robot import Robot
+from .robot import Robot, scene_robot
 from .scene import Attached, Box, Cylinder, Scene, Sphere
 
 MAX_STEP = 0.01  # rad: the densest joint step between checked configurations
@@ -141,7 +141,7 @@ class ExactChecker:
     def __init__(self, scene: Scene, robot: Robot | None = None):
         pb = import_pybullet()
         self._pb = pb
-        self.robot = robot or Robot(scene.robot.urdf, scene.robot.finger_opening, attached=scene.robot.attached)
+        self.robot = robot or scene_robot(scene)
         self._lower = self.robot.lower.double().cpu().numpy()
         self._upper = self.robot.upper.double().cpu().numpy()
         self.client = pb.connect(pb.DIRECT)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import functools
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,7 @@ import torch
 from ._silence import silenced
 from .geometry import quaternion_xyzw_to_matrix
 from .kernel import KernelRobot
-from .scene import DEFAULT_FINGER_OPENING, Attached, Box
+from .scene import DEFAULT_FINGER_OPENING, Attached, Box, JointGoal, RobotSetup, Scene, SceneError
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # the Panda's usual "ready" pose
@@ -88,6 +88,25 @@ def _tool_link(frames: list[_Frame], last_arm: int) -> str:
         if len(children) != 1 or frames[children[0]].kind != "fixed":
             return frames[k].name
         k = children[0]
+
+
+def _with_tool(frames: tuple[_Frame, ...], chain: Chain, urdf: str, tool_link: str | None) -> Chain:
+    """``chain`` with ``tool_link`` as its tool, which the last arm joint must carry rigidly (through fixed
+    joints, or fingers held at their opening); None keeps the URDF's own (:func:`_tool_link`)."""
+    if tool_link is None or tool_link == chain.tool_link:
+        return chain
+    names = [f.name for f in frames]
+    if tool_link not in names:
+        raise ValueError(f"{urdf}: no link {tool_link!r} for the tool; links: {', '.join(names)}")
+    k = names.index(tool_link)
+    while k >= 0 and frames[k].arm_index < 0:
+        k = frames[k].parent
+    if k < 0 or frames[k].arm_index != chain.dof - 1:
+        raise ValueError(
+            f"{urdf}: tool link {tool_link!r} is not carried by the last joint {chain.joints[-1]!r} alone "
+            f"(the URDF's tool is {chain.tool_link!r})"
+        )
+    return replace(chain, tool_link=tool_link)
 
 
 def _kinematics_only(urdf: bytes) -> tuple[str, list[str]]:
@@ -275,13 +294,17 @@ class Robot:
         dtype: torch.dtype = torch.float32,
         attached: tuple[Attached, ...] = (),
         spheres: str | Path | None = None,
+        tool_link: str | None = None,
     ):
         self.urdf = Path(urdf) if urdf is not None else panda_urdf_path()
         self.spheres_file = Path(spheres or os.environ.get(SPHERES_ENV) or SPHERES_FILE)
         self.finger_opening = float(finger_opening)
-        self.attached = tuple(attached)
         self.device, self.dtype = torch.device(device or "cpu"), dtype
-        frames, self.chain = _read_tree(str(self.urdf))
+        frames, chain = _read_tree(str(self.urdf))
+        self.chain = _with_tool(frames, chain, str(self.urdf), tool_link)
+        self._tool_override = tool_link
+        # A held object with no link named is held by the tool.
+        self.attached = tuple(a if a.link is not None else replace(a, link=self.tool_link) for a in attached)
         self._frames = frames
         self.link_names: list[str] = [f.name for f in frames]
         self.kernel_robot = self._describe(frames, self.chain.limits)
@@ -374,6 +397,28 @@ class Robot:
             sphere_cluster=cluster,
             obstacle_spheres=len(obstacle.frame),
             self_first=0 if shared else len(obstacle.frame),
+        )
+
+    @classmethod
+    def of(
+        cls, setup: RobotSetup, *, device: torch.device | str | None = None, dtype: torch.dtype = torch.float32
+    ) -> Robot:
+        """The robot a scene describes (its ``robot`` field), on ``device`` in ``dtype``."""
+        return cls(
+            setup.urdf,
+            setup.finger_opening,
+            device=device,
+            dtype=dtype,
+            attached=setup.attached,
+            spheres=setup.spheres,
+            tool_link=setup.tool_link,
+        )
+
+    @property
+    def setup(self) -> RobotSetup:
+        """What :meth:`of` builds this robot from (on another device or dtype: ``Robot.of(robot.setup, ...)``)."""
+        return RobotSetup(
+            str(self.urdf), self.finger_opening, self.attached, str(self.spheres_file), self._tool_override
         )
 
     @property
@@ -491,3 +536,51 @@ class Robot:
             p = t[..., f_index, :3, 3]
             cols.append(torch.cat([torch.linalg.cross(z, pose[..., :3, 3] - p, dim=-1), z], dim=-1))
         return pose, torch.stack(cols, dim=-1)
+
+
+def scene_robot(scene: Scene, *, device: torch.device | str | None = None, dtype: torch.dtype = torch.float32) -> Robot:
+    """The robot of ``scene``, checked against the scene: SceneError, naming the field, for a URDF, tool link,
+    held object's link, goal link or sphere file the planner cannot use, and for joint vectors whose length
+    is not the robot's joint count. Robots are built once per set-up, device and dtype, and shared."""
+    setup = scene.robot
+    urdf = str(setup.urdf or panda_urdf_path())
+
+    def fail(field: str, problem: str) -> SceneError:
+        return SceneError(scene.source, field, problem)
+
+    try:
+        frames, chain = _read_tree(urdf)
+    except (OSError, ValueError) as e:
+        raise fail("robot.urdf", str(e)) from None
+    try:
+        chain = _with_tool(frames, chain, urdf, setup.tool_link)
+    except ValueError as e:
+        raise fail("robot.tool_link", str(e)) from None
+    links = [f.name for f in frames]
+    for i, a in enumerate(setup.attached):
+        if a.link is not None and a.link not in links:
+            raise fail(f"robot.attached[{i}].link", f"no link {a.link!r} in {urdf}; links: {', '.join(links)}")
+    vectors = [("start", scene.start)]
+    if isinstance(scene.goal, JointGoal):
+        vectors.append(("goal.joints", scene.goal.joints))
+    else:
+        vectors += [(f"goal.candidates[{i}]", c) for i, c in enumerate(scene.goal.candidates)]
+        if scene.goal.link is not None and scene.goal.link not in links:
+            raise fail("goal.link", f"no link {scene.goal.link!r} in {urdf}; links: {', '.join(links)}")
+    for field, joints in vectors:
+        if len(joints) != chain.dof:
+            raise fail(
+                field, f"has {len(joints)} joint values, but the robot has {chain.dof}: {', '.join(chain.joints)}"
+            )
+    try:
+        return _shared(setup, str(torch.device(device or "cpu")), dtype)
+    except ValueError as e:
+        hint = ""
+        if setup.spheres is None and setup.urdf is not None:
+            hint = " (this robot needs a sphere file of its own: python -m gpd_viz.sphere_fit URDF --out FILE)"
+        raise fail("robot.spheres", f"{e}{hint}") from None
+
+
+@functools.lru_cache(maxsize=8)
+def _shared(setup: RobotSetup, device: str, dtype: torch.dtype) -> Robot:
+    return Robot.of(setup, device=device, dtype=dtype)

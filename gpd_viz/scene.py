@@ -21,7 +21,6 @@ FORMAT = "gpd_viz.scene/1"
 ARM_DOF = 7
 DEFAULT_FINGER_OPENING = 0.04  # per finger joint: the URDF's upper limit, hand fully open
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")  # held at the finger opening
-DEFAULT_GOAL_LINK = "panda_hand"
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -67,9 +66,9 @@ Obstacle = Box | Cylinder | Sphere
 
 @dataclass(frozen=True)
 class Attached:
-    """A box held by the robot: rigidly fixed to ``link``, its pose given in that link's frame."""
+    """A box held by the robot: rigidly fixed to ``link`` (None: the tool link), its pose in that link's frame."""
 
-    link: str
+    link: str | None
     box: Box
 
 
@@ -78,6 +77,8 @@ class RobotSetup:
     urdf: str | None = None  # None: franka_panda/panda.urdf from pybullet_data
     finger_opening: float = DEFAULT_FINGER_OPENING  # per finger joint, metres
     attached: tuple[Attached, ...] = ()  # objects in the hand: part of the robot for costs and verdicts
+    spheres: str | None = None  # the collision-sphere file; None: the Panda's shipped one
+    tool_link: str | None = None  # None: the URDF's, the link the last joint carries (the Panda's hand)
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,7 @@ class JointGoal:
 class PoseGoal:
     position: Vec3
     quaternion_xyzw: Quat
-    link: str = DEFAULT_GOAL_LINK
+    link: str | None = None  # None: the robot's tool link
     candidates: tuple[Joints, ...] = ()  # IK solutions offered by the problem, tried first
 
 
@@ -138,11 +139,12 @@ class _Reader:
             raise self.fail(path, f"must be positive, got {value}")
         return value
 
-    def vector(self, value: Any, n: int, path: str, positive: bool = False) -> tuple[float, ...]:
+    def vector(self, value: Any, n: int | None, path: str, positive: bool = False) -> tuple[float, ...]:
+        """A list of ``n`` numbers (None: of any length but 0)."""
         if not isinstance(value, (list, tuple)):
-            raise self.fail(path, f"must be a list of {n} numbers, got {_kind(value)}")
-        if len(value) != n:
-            raise self.fail(path, f"must have {n} numbers, got {len(value)}")
+            raise self.fail(path, f"must be a list of {n or 'joint'} numbers, got {_kind(value)}")
+        if (n is not None and len(value) != n) or not value:
+            raise self.fail(path, f"must have {n or 'some'} numbers, got {len(value)}")
         return tuple(self.number(v, f"{path}[{i}]", positive) for i, v in enumerate(value))
 
     def quaternion(self, value: Any, path: str) -> Quat:
@@ -151,6 +153,9 @@ class _Reader:
         if norm < 1e-6:
             raise self.fail(path, "quaternion (x, y, z, w) must not be zero")
         return tuple(v / norm for v in q)  # type: ignore[return-value]
+
+    def optional_string(self, value: Any, path: str) -> str | None:
+        return None if value is None else self.string(value, path)
 
     def string(self, value: Any, path: str) -> str:
         if not isinstance(value, str) or not value:
@@ -214,21 +219,22 @@ def _attached(r: _Reader, obj: Any, path: str, index: int) -> Attached:
         raise r.fail(path, f"must be an object, got {_kind(obj)}")
     if obj.get("type") != "box":
         raise r.fail(_join(path, "type"), f"attached objects must be boxes, got {obj.get('type')!r}")
-    link = r.string(r.get(obj, "link", path, required=False, default=DEFAULT_GOAL_LINK), _join(path, "link"))
+    link = r.optional_string(obj.get("link"), _join(path, "link"))
     box = _obstacle(r, {k: v for k, v in obj.items() if k != "link"}, path, index)
     return Attached(link, box)  # type: ignore[arg-type]
 
 
-def _joints(r: _Reader, value: Any, path: str) -> Joints:
-    return r.vector(value, ARM_DOF, path)
+def _joints(r: _Reader, value: Any, path: str, dof: int | None) -> Joints:
+    """``dof`` numbers; None (a robot of the scene's own): any number, which the robot checks on loading."""
+    return r.vector(value, dof, path)
 
 
-def _goal(r: _Reader, obj: Any, path: str) -> Goal:
+def _goal(r: _Reader, obj: Any, path: str, dof: int | None) -> Goal:
     if isinstance(obj, dict) and "joints" in obj:
         extra = set(obj) - {"joints"}
         if extra:
             raise r.fail(path, f"a joint goal has only 'joints'; unexpected: {', '.join(sorted(extra))}")
-        return JointGoal(_joints(r, obj["joints"], _join(path, "joints")))
+        return JointGoal(_joints(r, obj["joints"], _join(path, "joints"), dof))
     if isinstance(obj, dict) and "position" in obj:
         extra = set(obj) - {"position", "quaternion_xyzw", "link", "candidates"}
         if extra:
@@ -239,10 +245,20 @@ def _goal(r: _Reader, obj: Any, path: str) -> Goal:
         return PoseGoal(
             position=r.vector(obj["position"], 3, _join(path, "position")),  # type: ignore[arg-type]
             quaternion_xyzw=r.quaternion(r.get(obj, "quaternion_xyzw", path), _join(path, "quaternion_xyzw")),
-            link=r.string(r.get(obj, "link", path, required=False, default=DEFAULT_GOAL_LINK), _join(path, "link")),
-            candidates=tuple(_joints(r, c, f"{path}.candidates[{i}]") for i, c in enumerate(candidates)),
+            link=r.optional_string(obj.get("link"), _join(path, "link")),
+            candidates=tuple(_joints(r, c, f"{path}.candidates[{i}]", dof) for i, c in enumerate(candidates)),
         )
-    raise r.fail(path, 'must be {"joints": [7 numbers]} or {"position": [...], "quaternion_xyzw": [...]}')
+    raise r.fail(path, 'must be {"joints": [one number a joint]} or {"position": [...], "quaternion_xyzw": [...]}')
+
+
+def _robot_file(r: _Reader, value: Any, path: str, source: str) -> str | None:
+    """A file the scene names: relative to the scene's folder where it is there."""
+    if value is None:
+        return None
+    name = r.string(value, path)
+    if not Path(name).is_absolute() and Path(source).parent.joinpath(name).exists():
+        return str(Path(source).parent / name)
+    return name
 
 
 def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None) -> Scene:
@@ -262,14 +278,12 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
     robot_obj = r.get(data, "robot", "", required=False, default={})
     if not isinstance(robot_obj, dict):
         raise r.fail("robot", f"must be an object, got {_kind(robot_obj)}")
-    unknown = set(robot_obj) - {"urdf", "finger_opening", "attached"}
+    unknown = set(robot_obj) - {"urdf", "spheres", "tool_link", "finger_opening", "attached"}
     if unknown:
         raise r.fail("robot", f"unknown field(s): {', '.join(sorted(unknown))}")
-    urdf = robot_obj.get("urdf")
-    if urdf is not None:
-        urdf = r.string(urdf, "robot.urdf")
-        if not Path(urdf).is_absolute() and Path(source).parent.joinpath(urdf).exists():
-            urdf = str(Path(source).parent / urdf)
+    urdf, spheres = (_robot_file(r, robot_obj.get(key), f"robot.{key}", source) for key in ("urdf", "spheres"))
+    tool_link = r.optional_string(robot_obj.get("tool_link"), "robot.tool_link")
+    dof = ARM_DOF if urdf is None else None  # another robot's joint count is its URDF's
     opening = r.number(robot_obj.get("finger_opening", DEFAULT_FINGER_OPENING), "robot.finger_opening")
     if not 0.0 <= opening <= 0.1:
         raise r.fail("robot.finger_opening", f"must be within [0, 0.1] m per finger, got {opening}")
@@ -294,9 +308,9 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
     return Scene(
         name=scene_name,
         obstacles=obstacles,
-        start=_joints(r, r.get(data, "start", ""), "start"),
-        goal=_goal(r, r.get(data, "goal", ""), "goal"),
-        robot=RobotSetup(urdf, opening, attached),
+        start=_joints(r, r.get(data, "start", ""), "start", dof),
+        goal=_goal(r, r.get(data, "goal", ""), "goal", dof),
+        robot=RobotSetup(urdf, opening, attached, spheres, tool_link),
         source=source,
         meta=meta,
     )
@@ -358,18 +372,19 @@ def scene_to_dict(scene: Scene) -> dict:
     if isinstance(scene.goal, JointGoal):
         goal: dict = {"joints": list(scene.goal.joints)}
     else:
-        goal = {
-            "position": list(scene.goal.position),
-            "quaternion_xyzw": list(scene.goal.quaternion_xyzw),
-            "link": scene.goal.link,
-        }
+        goal = {"position": list(scene.goal.position), "quaternion_xyzw": list(scene.goal.quaternion_xyzw)}
+        if scene.goal.link is not None:
+            goal["link"] = scene.goal.link
         if scene.goal.candidates:
             goal["candidates"] = [list(c) for c in scene.goal.candidates]
     robot: dict = {"finger_opening": scene.robot.finger_opening}
-    if scene.robot.urdf is not None:
-        robot["urdf"] = scene.robot.urdf
+    for key in ("urdf", "spheres", "tool_link"):
+        if getattr(scene.robot, key) is not None:
+            robot[key] = getattr(scene.robot, key)
     if scene.robot.attached:
-        robot["attached"] = [{**_obstacle_dict(a.box), "link": a.link} for a in scene.robot.attached]
+        robot["attached"] = [
+            {**_obstacle_dict(a.box), **({} if a.link is None else {"link": a.link})} for a in scene.robot.attached
+        ]
     out = {
         "format": FORMAT,
         "name": scene.name,

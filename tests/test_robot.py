@@ -224,3 +224,87 @@ def test_a_urdf_the_planner_cannot_use_is_named(tmp_path):
     two.write_text(panda.replace("</robot>", extra + "</robot>"))
     with pytest.raises(ValueError, match="are on two branches: not a serial arm"):
         read_chain(two)
+
+
+def arm_scene(**robot) -> dict:
+    """A scene dict for the robot given (scene JSON's ``robot`` fields), Panda start and joint goal."""
+    from gpd_viz.robot import READY
+
+    return {"robot": robot, "obstacles": [], "start": list(READY), "goal": {"joints": list(READY)}}
+
+
+def test_a_scene_names_its_robots_tool_and_spheres(tmp_path):
+    from gpd_viz.robot import scene_robot
+    from gpd_viz.scene import scene_from_dict, scene_to_dict
+
+    scene = scene_from_dict(arm_scene(tool_link="panda_link8", attached=[BOX]))
+    robot = scene_robot(scene, dtype=torch.float64)
+    assert robot.tool_link == "panda_link8" and robot.attached[0].link == "panda_link8"  # held by the tool
+    q = random_q(robot, 3)
+    np.testing.assert_allclose(robot.link_pose(q), robot.link_transforms(q)[:, robot.link_index("panda_link8")])
+    assert scene_from_dict(scene_to_dict(scene)) == scene
+    assert Robot.of(robot.setup, dtype=torch.float64).setup == robot.setup  # the record rebuilds it
+    # The default tool: the URDF's; a sphere file named relative to the scene's folder.
+    (tmp_path / "mine.json").write_text(SPHERES_FILE.read_text())
+    (tmp_path / "scene.json").write_text(json.dumps(arm_scene(spheres="mine.json")))
+    from gpd_viz.scene import load_scene
+
+    scene = load_scene(tmp_path / "scene.json")
+    assert scene.robot.spheres == str(tmp_path / "mine.json")
+    assert scene_robot(scene).tool_link == "panda_hand"
+
+
+BOX = {"type": "box", "name": "held", "position": [0, 0, 0.1], "quaternion_xyzw": [0, 0, 0, 1], "size": [0.05] * 3}
+
+
+@pytest.mark.parametrize(
+    "change, field, message",
+    [
+        (lambda d: d["robot"].update(tool_link="panda_link3"), "robot.tool_link", "not carried by the last joint"),
+        (lambda d: d["robot"].update(tool_link="nope"), "robot.tool_link", "no link 'nope' for the tool"),
+        (lambda d: d["robot"].update(attached=[{**BOX, "link": "nope"}]), "robot.attached[0].link", "no link 'nope'"),
+        (
+            lambda d: d.update(goal={"position": [0.5, 0, 0.4], "quaternion_xyzw": [0, 1, 0, 0], "link": "nope"}),
+            "goal.link",
+            "no link 'nope'",
+        ),
+        (lambda d: d["robot"].update(urdf="nowhere.urdf"), "robot.urdf", "cannot read robot URDF"),
+        (lambda d: d["robot"].update(spheres="nowhere.json"), "robot.spheres", "cannot read the sphere file"),
+        # Another arm: its joint count is its URDF's, and it has no sphere file yet.
+        (lambda d: d["robot"].update(urdf=str(other_arm(XARM6))), "start", "has 7 joint values, but the robot has 6"),
+        (
+            lambda d: d.update(robot={"urdf": str(other_arm(XARM6))}, start=[0.0] * 6, goal={"joints": [0.1] * 6}),
+            "robot.spheres",
+            "lacks .*needs a sphere file of its own: python -m gpd_viz.sphere_fit",
+        ),
+    ],
+)
+def test_a_scene_whose_robot_does_not_fit_names_the_field(change, field, message):
+    from gpd_viz.robot import scene_robot
+    from gpd_viz.scene import SceneError, scene_from_dict
+
+    data = arm_scene()
+    change(data)
+    with pytest.raises(SceneError, match=message) as error:
+        scene_robot(scene_from_dict(data, source="bad.json"))
+    assert (error.value.source, error.value.field) == ("bad.json", field)
+
+
+def test_another_arms_scene_takes_its_joint_count_and_draws(tmp_path):
+    """The xArm6 in a scene: 6 joint values, its own sphere file; the viewer's joint vector for it."""
+    from gpd_viz.robot import scene_robot
+    from gpd_viz.scene import scene_from_dict
+    from gpd_viz.viz.scene_view import read_urdf, urdf_configuration
+
+    chain = read_chain(other_arm(XARM6))
+    spheres = {chain.tool_link: [{"center": [0.0, 0.0, 0.0], "radius": 0.05}]}
+    (tmp_path / "spheres.json").write_text(json.dumps({"obstacle_spheres": spheres, "self_spheres": spheres}))
+    data = {**arm_scene(urdf=str(other_arm(XARM6)), spheres=str(tmp_path / "spheres.json")), "start": [0.1] * 6}
+    data["goal"] = {"joints": [0.2, 0.3, -0.4, 0.5, 0.6, 0.7]}
+    robot = scene_robot(scene_from_dict(data))
+    assert (robot.dof, robot.joint_names, robot.tool_link) == (6, chain.joints, "link6")
+    urdf = read_urdf(str(other_arm(XARM6)))
+    values = dict(zip(urdf.actuated_joint_names, urdf_configuration(urdf, data["goal"]["joints"], 0.0)))
+    assert values == dict(zip(chain.joints, data["goal"]["joints"]))
+    with pytest.raises(ValueError, match="7 joint values for a URDF with 6 arm joints: joint1, joint2"):
+        urdf_configuration(urdf, [0.0] * 7, 0.0)

@@ -67,7 +67,7 @@ def test_pose_goal_and_quaternion_normalised():
     data["goal"] = {"position": [0.5, 0, 0.4], "quaternion_xyzw": [0, 2, 0, 0], "candidates": [VALID["start"]]}
     scene = scene_from_dict(data)
     assert isinstance(scene.goal, PoseGoal)
-    assert scene.goal.quaternion_xyzw == (0, 1, 0, 0) and scene.goal.link == "panda_hand"
+    assert scene.goal.quaternion_xyzw == (0, 1, 0, 0) and scene.goal.link is None  # the robot's tool link
     assert len(scene.goal.candidates) == 1
     assert scene_from_dict(scene_to_dict(scene)).goal == scene.goal
 

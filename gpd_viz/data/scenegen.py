@@ -250,7 +250,7 @@ def solve_targets(
     """
     if not targets:
         return []
-    robot = Robot(checker.robot.urdf, checker.robot.finger_opening, dtype=torch.float64)
+    robot = Robot.of(checker.robot.setup, dtype=torch.float64)
     order = rng.permutation(len(targets))
     positions = torch.tensor(np.array([targets[k].position for k in order]), dtype=robot.dtype)
     quats = torch.tensor([quat(targets[k].rotation) for k in order], dtype=robot.dtype)

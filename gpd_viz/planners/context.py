@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import torch
 
 from ..collision import ExactChecker, SphereChecker
-from ..robot import Robot
+from ..robot import Robot, scene_robot
 from ..scene import Scene
 from ..validity import check_problem
 
@@ -32,7 +31,7 @@ class Context:
     @classmethod
     def build(cls, scene: Scene, device: torch.device | str = "cpu", seed: int = 0) -> Context:
         """Checkers for ``scene`` and its resolved goal; :class:`ProblemError` if start or goal is invalid."""
-        robot = _robot(scene.robot.urdf, scene.robot.finger_opening, str(device), scene.robot.attached)
+        robot = scene_robot(scene, device=device)
         exact = ExactChecker(scene, robot)
         report = check_problem(scene, exact, seed)
         if not report.valid:
@@ -50,8 +49,3 @@ class Context:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-@lru_cache(maxsize=4)
-def _robot(urdf: str | None, finger_opening: float, device: str, attached: tuple) -> Robot:
-    return Robot(urdf, finger_opening, device=device, attached=attached)

@@ -96,7 +96,7 @@ def status_markdown(prepared: PreparedScene, label: str) -> str:
         lines.append(f"**Goal:** joints {_format_joints(scene.goal.joints)} (green ghost)")
     else:
         position = ", ".join(f"{v:.3f}" for v in scene.goal.position)
-        lines.append(f"**Goal:** `{scene.goal.link}` at ({position}) (axes)")
+        lines.append(f"**Goal:** `{scene.goal.link or prepared.robot.tool_link}` at ({position}) (axes)")
         if prepared.goal_joints is not None:
             lines.append(f"**Goal IK:** {_format_joints(prepared.goal_joints)} (green ghost)")
         else:

@@ -38,12 +38,11 @@ import torch
 
 from ..costs import Guide
 from ..planners import Context
-from ..robot import ARM_JOINTS
 from ..scene import Box, Cylinder, PoseGoal, Scene
 from .history import StepFrame, hand_positions
 from .live import APPLICATION_ID, Live
 from .run_view import BEST_COLOR, FINAL_COLOR, STITCH_COLOR, WINDOW_COLOR, cost_colors, guide_color
-from .scene_view import FINGER_JOINTS, HELD_COLOR, OBSTACLE_COLORS
+from .scene_view import HELD_COLOR, OBSTACLE_COLORS
 
 ROBOT = "world/robot"
 ROBOT_JOINTS = "world/robot_joints"  # the joint transforms (frame to frame, by link name)
@@ -204,8 +203,9 @@ class Recorder:
                     columns=rr.Transform3D.columns(translation=translation, mat3x3=rotation),
                 )
         opening = self._context.scene.robot.finger_opening
-        values = {name: path[:, i] for i, name in enumerate(ARM_JOINTS)}
-        values.update({name: np.full(len(path), opening) for name in FINGER_JOINTS})
+        robot = self._context.robot
+        values = {name: path[:, i] for i, name in enumerate(robot.joint_names)}
+        values.update({name: np.full(len(path), opening) for name in robot.chain.fingers})
         # Unclamped: a sample outside the limits is shown where the sampler put it (the verdict says it is out).
         for name, joint_values in values.items():
             joint = self._urdf.get_joint_by_name(name)

@@ -26,8 +26,8 @@ import yourdfpy
 from viser.extras import ViserUrdf
 
 from ..planners import Context, ProblemError
-from ..robot import ARM_JOINTS, Robot, panda_urdf_path
-from ..scene import FINGER_JOINTS, Box, Cylinder, Obstacle, PoseGoal, Scene, SceneError, Sphere
+from ..robot import Robot, scene_robot
+from ..scene import Box, Cylinder, Obstacle, PoseGoal, Scene, SceneError, Sphere
 from ..validity import check_problem
 from .display_meshes import lighten
 
@@ -83,6 +83,7 @@ class PreparedScene:
 
     scene: Scene
     urdf: yourdfpy.URDF
+    robot: Robot  # the scene's, in float64
     goal_joints: np.ndarray | None  # (7,) the planner's goal; None when IK found no solution for a pose goal
     goal_problem: str | None  # why goal_joints is None
     outline: np.ndarray  # (N, 3) points whose convex hull holds the robot (at start and goal), goal and obstacles
@@ -102,25 +103,12 @@ def prepare(scene: Scene, device: str = "cpu", seed: int = 0) -> PreparedScene:
     Raises SceneError for an unusable robot or goal link; an invalid problem (start or goal) is
     reported in ``problem``. The caller owns ``context`` (close it when the scene goes).
     """
-    urdf_path = str(scene.robot.urdf or panda_urdf_path())
+    robot = scene_robot(scene, dtype=torch.float64)
     try:
-        robot = Robot(urdf_path, finger_opening=scene.robot.finger_opening, dtype=torch.float64)
-        urdf = load_urdf(urdf_path)
-    # What reading a URDF raises: a missing file, not a Panda, bad XML (lxml's errors are SyntaxErrors).
+        urdf = load_urdf(str(robot.urdf))
+    # What reading a URDF for viser raises: a missing mesh, bad XML (lxml's errors are SyntaxErrors).
     except (OSError, ValueError, SyntaxError) as e:
-        raise SceneError(scene.source, "robot.urdf", f"cannot load {urdf_path}: {e}") from None
-    if scene.robot.attached:  # the same robot holding the boxes; their links are known only now
-        try:
-            robot = Robot(
-                urdf_path, finger_opening=scene.robot.finger_opening, dtype=torch.float64, attached=scene.robot.attached
-            )
-        except ValueError as e:
-            raise SceneError(scene.source, "robot.attached", str(e)) from None
-    if isinstance(scene.goal, PoseGoal):
-        try:
-            robot.link_index(scene.goal.link)
-        except ValueError as e:
-            raise SceneError(scene.source, "goal.link", str(e)) from None
+        raise SceneError(scene.source, "robot.urdf", f"cannot load {robot.urdf}: {e}") from None
     context, problem, goal_joints, goal_problem = _context(scene, device, seed)
     configurations = [np.asarray(scene.start)] + ([goal_joints] if goal_joints is not None else [])
     link_origins = robot.link_transforms(torch.tensor(np.stack(configurations)))[..., :3, 3].reshape(-1, 3).numpy()
@@ -134,7 +122,7 @@ def prepare(scene: Scene, device: str = "cpu", seed: int = 0) -> PreparedScene:
     held = tuple(
         (a.box, poses[k, i], k == 1) for k in range(len(configurations)) for i, a in enumerate(scene.robot.attached)
     )
-    return PreparedScene(scene, urdf, goal_joints, goal_problem, np.concatenate(corners), held, context, problem)
+    return PreparedScene(scene, urdf, robot, goal_joints, goal_problem, np.concatenate(corners), held, context, problem)
 
 
 def _context(scene: Scene, device: str, seed: int) -> tuple[Context | None, str | None, np.ndarray | None, str | None]:
@@ -170,10 +158,27 @@ def _box_corners(center: np.ndarray, rotation: np.ndarray, half_size: np.ndarray
 
 
 def urdf_configuration(urdf: yourdfpy.URDF, arm_joints, finger_opening: float) -> np.ndarray:
-    """The URDF's actuated joint vector: the 7 arm joints, fingers at the given opening."""
-    values = dict(zip(ARM_JOINTS, map(float, arm_joints)))
-    values.update(dict.fromkeys(FINGER_JOINTS, finger_opening))
-    return np.array([values[name] for name in urdf.actuated_joint_names])
+    """The URDF's actuated joint vector: the arm's revolute joints (root to tool, as
+    :class:`~gpd_viz.robot.Chain` orders them) set to ``arm_joints``, prismatic fingers at the opening."""
+    arm = _arm_joints(urdf)
+    if len(arm) != len(arm_joints):
+        raise ValueError(f"{len(arm_joints)} joint values for a URDF with {len(arm)} arm joints: {', '.join(arm)}")
+    values = dict(zip(arm, map(float, arm_joints)))
+    return np.array([values.get(name, finger_opening) for name in urdf.actuated_joint_names])
+
+
+def _arm_joints(urdf: yourdfpy.URDF) -> list[str]:
+    """The actuated revolute joints ordered by depth in the tree (a serial arm has one per depth)."""
+    by_child = {joint.child: joint for joint in urdf.joint_map.values()}
+
+    def depth(joint) -> int:
+        k = 0
+        while joint.parent in by_child:
+            joint, k = by_child[joint.parent], k + 1
+        return k
+
+    revolute = [name for name in urdf.actuated_joint_names if urdf.joint_map[name].type == "revolute"]
+    return sorted(revolute, key=lambda name: depth(urdf.joint_map[name]))
 
 
 class SceneView:
