@@ -334,6 +334,15 @@ def test_checkpoint_errors(tmp_path):
         load_checkpoint(tmp_path / "shape.pt")
     with pytest.raises(ValueError, match="'polynomial' space, expected 'waypoint'"):
         load_checkpoint(path, expected_space="waypoint")
+    # The card's robot: none named is the Panda; a record that does not fit the channels is refused.
+    assert load_checkpoint(path)[3]["robot"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
+    six = {"urdf": "xarm6.urdf", "joints": [f"joint{i}" for i in range(1, 7)]}
+    torch.save(dict(raw, card=dict(raw["card"], robot=six)), tmp_path / "six.pt")
+    with pytest.raises(ValueError, match="six.pt: card.robot has 6 joints, the model has 7 channels"):
+        load_checkpoint(tmp_path / "six.pt")
+    torch.save(dict(raw, card=dict(raw["card"], robot="panda")), tmp_path / "named.pt")
+    with pytest.raises(ValueError, match="named.pt: card.robot must be"):
+        load_checkpoint(tmp_path / "named.pt")
     torch.save([1, 2], tmp_path / "list.pt")
     with pytest.raises(ValueError, match="holds a list"):
         load_checkpoint(tmp_path / "list.pt")

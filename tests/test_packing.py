@@ -94,3 +94,33 @@ def test_pack_command(generated, tmp_path):
         [sys.executable, "-m", "gpd_viz", "pack", str(tmp_path / "nothing")], cwd=ROOT, capture_output=True, text=True
     )
     assert missing.returncode != 0 and "dataset.json not found" in missing.stderr
+
+
+def test_a_six_joint_set_packs_and_reads_back_with_its_joint_count(tmp_path):
+    """Parts take the joint count from their shards (here the xArm6's 6), also beside a shard without data."""
+    import json
+
+    from gpd_viz import bernstein
+
+    out = tmp_path / "six"
+    out.mkdir()
+    joints = [f"joint{i}" for i in range(1, 7)]
+    (out / "dataset.json").write_text(json.dumps({"config": {}, "robot": {"urdf": "xarm6.urdf", "joints": joints}}))
+    rng = np.random.default_rng(0)
+    for k, n in enumerate((5, 0, 3)):
+        alpha = rng.uniform(-1, 1, (n, 6, 8)).astype(np.float32)
+        np.savez(
+            out / f"shard_{k:05d}.npz",
+            alpha=alpha,
+            waypoints=bernstein.decode(torch.from_numpy(alpha)).transpose(-1, -2).numpy(),
+            scene_id=np.full(n, k, dtype=np.int64),
+            kind=np.array(["task_task"] * n),
+            stats=np.array(json.dumps({"solved": n})),
+            fit_errors=np.zeros(n, dtype=np.float32),
+        )
+    before = load_dataset(out, "polynomial").x
+    pack(out)
+    after = load_dataset(out, "polynomial")
+    assert after.x.shape == before.shape == (8, 6, 8) and after.robot["joints"] == joints
+    assert torch.allclose(after.x, before, atol=2 / LEVELS, rtol=0)
+    assert load_dataset(out, "waypoint").x.shape == (8, 6, 50)

@@ -147,6 +147,17 @@ def test_planner_errors_and_nan_are_recorded_and_the_run_goes_on(tmp_path, table
     assert records[2].success
 
 
+def test_a_prior_for_another_robot_is_refused_by_name(tmp_path, tabletop):
+    problem, _ = tabletop
+    model, config, norm, card = load_checkpoint(ROOT / "checkpoints" / "gpd_panda.pt")
+    iiwa = {"urdf": "kuka_iiwa/model.urdf", "joints": [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]}
+    path = save_checkpoint(tmp_path / "iiwa.pt", model.state_dict(), config, norm, {**card, "robot": iiwa})
+    options = dataclasses.replace(FAST, checkpoints={"polynomial": path})
+    (record,) = _records(problem, ["gpd"], options)
+    assert "iiwa.pt: a prior for kuka_iiwa/model.urdf (joints lbr_iiwa_joint_1" in record.failure
+    assert "but the scene's robot panda.urdf has joints panda_joint1" in record.failure
+
+
 def test_summary_counts_success_and_times():
     def rec(planner, ok, t):
         return Record(

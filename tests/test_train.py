@@ -1,6 +1,7 @@
 """Training the prior: loss goes down, resuming continues exactly, bad input, CLI, torchrun."""
 
 import argparse
+import json
 import os
 import signal
 import subprocess
@@ -252,3 +253,24 @@ def test_killed_job_resumes_from_its_last_save(tmp_path):
     resumed = train(SMALL, tmp_path / "data", out, fast(steps=done + 10, save_every=5))
     assert resumed.step == done + 10 and len(resumed.losses) == done + 10
     assert resumed.losses[:done] == saved["losses"].tolist()
+
+
+XARM6 = {"urdf": "xarm/xarm6_robot.urdf", "joints": [f"joint{i}" for i in range(1, 7)]}
+
+
+def test_a_six_joint_data_set_trains_a_six_channel_prior_for_its_robot(tmp_path):
+    """The channels come from the data, the card names the data's robot; a data set that names none is the
+    Panda's, and one whose robot does not match its arrays is refused."""
+    write_lines(tmp_path / "six", n=32, robot=XARM6)
+    train(SMALL, tmp_path / "six", tmp_path / "six.pt", fast(steps=3))
+    model, config, norm, card = load_checkpoint(tmp_path / "six.pt")
+    assert (config.channels, norm.low.shape, card["robot"]) == (6, (6,), XARM6)
+    assert "robot: `xarm/xarm6_robot.urdf`, joints joint1, joint2" in (tmp_path / "six.md").read_text()
+    write_lines(tmp_path / "panda", n=32)
+    train(SMALL, tmp_path / "panda", tmp_path / "panda.pt", fast(steps=3))
+    assert load_checkpoint(tmp_path / "panda.pt")[3]["robot"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
+    write_lines(tmp_path / "wrong", n=32, robot=XARM6)
+    five = {"config": {"families": ["lines"]}, "robot": {**XARM6, "joints": XARM6["joints"][:5]}}
+    (tmp_path / "wrong" / "dataset.json").write_text(json.dumps(five))
+    with pytest.raises(ValueError, match="dataset.json: robot must name the data's 6 joints"):
+        train(SMALL, tmp_path / "wrong", tmp_path / "wrong.pt", fast(steps=3))

@@ -95,16 +95,19 @@ def scattered_trajectories(scene, guides: int, samples: int, noise: float, dtype
     return (alpha @ bernstein.basis(dtype=torch.float64)).transpose(-1, -2).to(dtype).contiguous()
 
 
-def write_lines(directory, n=64, shards=2, noise=0.02, seed=0):
-    """A data set folder of straight joint-space lines (control points evenly spaced) plus noise."""
+def write_lines(directory, n=64, shards=2, noise=0.02, seed=0, robot=None):
+    """A data set folder of straight joint-space lines (control points evenly spaced) plus noise; ``robot``
+    (dataset.json's record, {"urdf", "joints"}) sets the joint count, else the record is left out (the Panda)."""
     directory.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    start, goal = rng.uniform(-1.5, 1.5, (2, n, 7))
+    dof = 7 if robot is None else len(robot["joints"])
+    start, goal = rng.uniform(-1.5, 1.5, (2, n, dof))
     alpha = start[:, :, None] + (goal - start)[:, :, None] * np.linspace(0, 1, 8)
-    alpha[:, :, 1:-1] += noise * rng.standard_normal((n, 7, 6))
+    alpha[:, :, 1:-1] += noise * rng.standard_normal((n, dof, 6))
     alpha = alpha.astype(np.float32)
-    waypoints = bernstein.decode(torch.from_numpy(alpha)).numpy().transpose(0, 2, 1)  # (n, 50, 7)
-    (directory / "dataset.json").write_text(json.dumps({"config": {"families": ["lines"]}}))
+    waypoints = bernstein.decode(torch.from_numpy(alpha)).numpy().transpose(0, 2, 1)  # (n, 50, dof)
+    meta = {"config": {"families": ["lines"]}, **({} if robot is None else {"robot": robot})}
+    (directory / "dataset.json").write_text(json.dumps(meta))
     for k, idx in enumerate(np.array_split(np.arange(n), shards)):
         np.savez(
             directory / f"shard_{k:05d}.npz",

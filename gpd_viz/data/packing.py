@@ -4,8 +4,8 @@ A shard carries everything a generator run knows (waypoints, the scenes as JSON,
 training reads only the control points. ``pack(folder)`` moves every finished ``shard_*.npz`` of a data
 set folder into ``part_NNN.npz`` files of at most ``PART_TRAJECTORIES`` trajectories, each with
 
-    alpha_q              uint16 (N, 7, 8)  control points, quantised per joint over [alpha_low, alpha_high]
-    alpha_low, alpha_high float64 (7,)
+    alpha_q              uint16 (N, D, 8)  control points, quantised per joint over [alpha_low, alpha_high]
+    alpha_low, alpha_high float64 (D,)     (D: the robot's joints, 7 for the Panda)
     scene_id             int64 (N,)
     kind                 uint8 (N,)        index into ``kinds``
     kinds                str (K,)
@@ -60,7 +60,7 @@ def packed_shards(folder: Path) -> set[int]:
 
 
 def quantise(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(N, 7, L) radians -> uint16 codes and the per-joint low, high they span."""
+    """(N, D, L) radians -> uint16 codes and the per-joint low, high they span."""
     low, high = alpha.min(axis=(0, 2)).astype(np.float64), alpha.max(axis=(0, 2)).astype(np.float64)
     span = np.where(high > low, high - low, 1.0)[:, None]
     codes = np.rint((alpha - low[:, None]) / span * LEVELS)
@@ -73,11 +73,12 @@ def dequantise(codes: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarr
 
 
 def read_part(path: Path) -> dict[str, np.ndarray]:
-    """A part's arrays, checked, with ``alpha`` (N, 7, 8) and ``waypoints`` (N, 50, 7) float32 restored."""
+    """A part's arrays, checked, with ``alpha`` (N, D, 8) and ``waypoints`` (N, 50, D) float32 restored."""
     arrays = read_part_arrays(path)
     alpha = dequantise(arrays["alpha_q"], arrays["alpha_low"], arrays["alpha_high"])
     arrays["alpha"] = alpha.astype(np.float32)
-    waypoints = bernstein.decode(torch.from_numpy(alpha)).transpose(-1, -2) if len(alpha) else torch.zeros(0, 50, 7)
+    dof = alpha.shape[1]
+    waypoints = bernstein.decode(torch.from_numpy(alpha)).transpose(-1, -2) if len(alpha) else torch.zeros(0, 50, dof)
     arrays["waypoints"] = waypoints.numpy().astype(np.float32)
     return arrays
 
@@ -97,7 +98,7 @@ def read_part_arrays(path: Path) -> dict[str, np.ndarray]:
     n = len(arrays["scene_id"])
     if codes.dtype != np.uint16 or codes.ndim != 3 or codes.shape[0] != n or low.shape != (codes.shape[1],):
         raise ValueError(
-            f"{path}: expected alpha_q uint16 (N, 7, L) and alpha_low (7,); got {codes.shape}, {low.shape}"
+            f"{path}: expected alpha_q uint16 (N, D, L) and alpha_low (D,); got {codes.shape}, {low.shape}"
         )
     return arrays
 
@@ -114,10 +115,13 @@ def _shard_arrays(path: Path) -> dict:
 
 
 def _write_part(path: Path, shards: list[tuple[int, dict]]) -> None:
-    alpha = np.concatenate([s["alpha"] for _, s in shards]).reshape(-1, 7, 8)
+    found = [s["alpha"] for _, s in shards if len(s["alpha"])]
+    dof = found[0].shape[1] if found else 7  # parts of shards without data hold no joints to count
+    alpha = np.concatenate(found).reshape(-1, dof, 8) if found else np.zeros((0, dof, 8))
     kind = np.concatenate([s["kind"] for _, s in shards]).astype(str)
     kinds, codes = np.unique(kind, return_inverse=True)
-    alpha_q, low, high = quantise(alpha) if len(alpha) else (np.zeros((0, 7, 8), np.uint16), np.zeros(7), np.ones(7))
+    empty = (np.zeros((0, dof, 8), np.uint16), np.zeros(dof), np.ones(dof))
+    alpha_q, low, high = quantise(alpha) if len(alpha) else empty
     tmp = path.with_suffix(".tmp.npz")
     np.savez_compressed(
         tmp,

@@ -5,7 +5,10 @@
      "ema_state_dict": {name: tensor},
      "normalisation": Normalisation.to_dict(),
      "card": {"data": {"trajectories", "scenes", "families", "path"}, "steps", "final_loss",
-              "date", "space", "parameters", "command", ...}}
+              "date", "space", "parameters", "command", "robot": {"urdf", "joints"}, ...}}
+
+``card["robot"]`` names the robot the prior was trained for, its URDF and its joints in the model's channel
+order; a card without it is the Panda's (:data:`PANDA`), as every checkpoint was before robots were named.
 
 Only tensors, lists, dicts, str, int, float and bool, so loading runs no pickled code.
 """
@@ -18,7 +21,7 @@ from pathlib import Path
 
 import torch
 
-from .dataset import Normalisation
+from .dataset import PANDA, Normalisation
 from .denoiser import ModelConfig, TemporalUNet
 
 FORMAT = "gpd_viz.checkpoint/1"
@@ -110,10 +113,23 @@ def load_checkpoint(
         raise ValueError(
             f"{path}: normalisation has {normalisation.low.shape[0]} joints, config has channels={config.channels}"
         )
+    if not isinstance(obj["card"], dict):
+        raise ValueError(f"{path}: card must be a dict, got {type(obj['card']).__name__}")
+    card = {**obj["card"], "robot": _robot(path, obj["card"].get("robot", PANDA), config.channels)}
     model = TemporalUNet(config)
     _check_weights(path, model, obj["ema_state_dict"])
     model.load_state_dict(obj["ema_state_dict"])
-    return model.to(device).eval(), config, normalisation.to(device), obj["card"]
+    return model.to(device).eval(), config, normalisation.to(device), card
+
+
+def _robot(path, robot, channels: int) -> dict:
+    """The card's robot record, checked: a URDF name and one joint name per channel."""
+    joints = robot.get("joints") if isinstance(robot, dict) else None
+    if not isinstance(joints, list) or not all(isinstance(j, str) for j in joints):
+        raise ValueError(f"{path}: card.robot must be {{'urdf': str, 'joints': [joint names]}}, got {robot!r}")
+    if len(joints) != channels:
+        raise ValueError(f"{path}: card.robot has {len(joints)} joints, the model has {channels} channels")
+    return {"urdf": str(robot.get("urdf", "?")), "joints": joints}
 
 
 def _check_weights(path, model: TemporalUNet, state: dict) -> None:
@@ -139,12 +155,15 @@ def write_model_card(checkpoint_path: str | Path) -> Path:
     obj = read_checkpoint(checkpoint_path)
     config, card = obj["config"], obj["card"]
     data = card.get("data", {})
+    robot = card.get("robot", PANDA)
     widths = [config["base"] * m for m in config["mults"]]
     lines = [
         f"# {checkpoint_path.name}: GPD prior ({card.get('space', config['space'])} space)",
         "",
-        "DDPM prior over Franka Panda trajectories for Guided Polynomial Diffusion "
+        f"DDPM prior over `{robot['urdf']}` trajectories for Guided Polynomial Diffusion "
         "(`gpd_viz.diffusion`). Load it with `gpd_viz.diffusion.load_checkpoint`.",
+        "",
+        f"- robot: `{robot['urdf']}`, joints {', '.join(robot['joints'])} (the model's channels, in order)",
         "",
         "## Data",
         "",

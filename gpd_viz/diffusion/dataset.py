@@ -3,8 +3,8 @@
 A data set folder holds ``dataset.json`` (the generator's config, free-form) and
 ``shard_*.npz`` files, each with
 
-    alpha      float32 (N, 7, 8)   Bernstein control points
-    waypoints  float32 (N, 50, 7)  the decoded trajectories
+    alpha      float32 (N, D, 8)   Bernstein control points (D: the robot's joints, 7 for the Panda)
+    waypoints  float32 (N, 50, D)  the decoded trajectories
     scene_id   int64   (N,)
 
 (other keys are ignored), or ``part_*.npz`` files that hold packed shards (:mod:`gpd_viz.data.packing`).
@@ -32,7 +32,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..robot import ARM_JOINTS
+
 MIN_RANGE = 1e-3  # rad; a joint that never moves in the data would otherwise divide by 0
+# The robot of a data set or checkpoint that names none: every one made before robots were named.
+PANDA = {"urdf": "franka_panda/panda.urdf", "joints": list(ARM_JOINTS)}
 
 
 @dataclass(frozen=True)
@@ -82,11 +86,12 @@ class Normalisation:
 
 @dataclass(frozen=True)
 class TrainingData:
-    x: torch.Tensor  # (N, 7, L) float32, radians
+    x: torch.Tensor  # (N, D, L) float32, radians
     scenes: int  # distinct scene ids
     families: list[str]
     path: str
     config: dict  # dataset.json
+    robot: dict  # {"urdf": file name, "joints": names in channel order}: dataset.json's "robot", else PANDA
 
 
 def load_dataset(directory: str | Path, space: str, limit: int | None = None) -> TrainingData:
@@ -121,12 +126,16 @@ def load_dataset(directory: str | Path, space: str, limit: int | None = None) ->
         raise ValueError(f"limit must be >= 1 trajectories, got {limit}")
     xs, scene_ids = [], []
     for arrays in found:
-        # The model wants joints along channels: (N, 7, L).
+        # The model wants joints along channels: (N, D, L).
         xs.append(arrays["alpha"] if space == Space.POLYNOMIAL else arrays["waypoints"].transpose(0, 2, 1))
         scene_ids.append(arrays["scene_id"])
-    lengths = sorted({x.shape[-1] for x in xs})
+    lengths = sorted({x.shape[-1] for x in xs if len(x)})
     if len(lengths) > 1:
         raise ValueError(f"{directory}: shards disagree on the {space} length: {lengths}")
+    joints = sorted({x.shape[1] for x in xs if len(x)})
+    if len(joints) > 1:
+        raise ValueError(f"{directory}: shards disagree on the number of joints: {joints}")
+    xs = [x for x in xs if len(x)] or xs
     x = torch.from_numpy(np.ascontiguousarray(np.concatenate(xs)[:limit], dtype=np.float32))
     scene_ids = np.concatenate(scene_ids)[:limit]
     if x.shape[0] == 0:
@@ -135,11 +144,18 @@ def load_dataset(directory: str | Path, space: str, limit: int | None = None) ->
         raise ValueError(f"{directory}: holds {x.shape[0]} trajectories, fewer than the {limit} asked for")
     inner = config.get("config")
     families = config.get("families", inner.get("families", []) if isinstance(inner, dict) else [])
-    return TrainingData(x, int(np.unique(scene_ids).size), [str(f) for f in families], str(directory), config)
+    robot = config.get("robot", PANDA)
+    joints = robot.get("joints") if isinstance(robot, dict) else None
+    if not isinstance(joints, list) or len(joints) != x.shape[1]:
+        raise ValueError(
+            f"{meta_path}: robot must name the data's {x.shape[1]} joints ({{'urdf': ..., 'joints': [...]}}), "
+            f"got {robot!r}"
+        )
+    return TrainingData(x, int(np.unique(scene_ids).size), [str(f) for f in families], str(directory), config, robot)
 
 
 def load_training_arrays(directory: str | Path, space: str) -> torch.Tensor:
-    """(N, 7, 8) control points for "polynomial", (N, 7, 50) waypoints for "waypoint"; radians."""
+    """(N, D, 8) control points for "polynomial", (N, D, 50) waypoints for "waypoint"; radians."""
     return load_dataset(directory, space).x
 
 
@@ -159,13 +175,14 @@ def _read_shard(path: Path) -> dict[str, np.ndarray]:
     n = scene_id.shape[0] if scene_id.ndim == 1 else -1
     if not (
         alpha.ndim == 3
-        and alpha.shape[:2] == (n, 7)
+        and alpha.shape[0] == n
+        and alpha.shape[1] >= 1
         and waypoints.ndim == 3
         and waypoints.shape[0] == n
-        and waypoints.shape[2] == 7
+        and waypoints.shape[2] == alpha.shape[1]
     ):
         raise ValueError(
-            f"{path}: expected alpha (N, 7, c+1), waypoints (N, H, 7), scene_id (N,); got "
+            f"{path}: expected alpha (N, D, c+1), waypoints (N, H, D), scene_id (N,); got "
             f"{alpha.shape}, {waypoints.shape}, {scene_id.shape}"
         )
     if not (np.isfinite(alpha).all() and np.isfinite(waypoints).all()):

@@ -116,6 +116,7 @@ def train(
     if out_path.is_dir():
         raise ValueError(f"out {out_path} is a folder; give a file name such as {out_path / 'prior.pt'}")
     data = load_dataset(data_dir, config.space, training.limit)
+    config = replace(config, channels=data.x.shape[1])  # one channel per joint of the data's robot
     if data.x.shape[1:] != (config.channels, config.length):
         raise ValueError(
             f"{data_dir}: the {config.space} data are (N, {data.x.shape[1]}, {data.x.shape[2]}) "
@@ -328,6 +329,7 @@ def _card(data, config, training: TrainConfig, state: _State, world, seconds, de
         "ema_decay": training.ema_decay,
         "world_size": world,
         "command": _command(config, training, data.path, out_path, world),
+        "robot": data.robot,
     }
 
 

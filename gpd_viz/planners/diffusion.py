@@ -59,6 +59,13 @@ def diffusion_steps(
     if not isinstance(planner, DiffusionPlanner):
         raise ValueError(f"planner {planner.name!r} is not a diffusion planner")
     model = load_model(planner.space, options)
+    joints = tuple(model.card["robot"]["joints"])
+    if joints != context.robot.joint_names:
+        raise ValueError(
+            f"{model.path}: a prior for {model.card['robot']['urdf']} (joints {', '.join(joints)}), but the scene's "
+            f"robot {context.robot.urdf.name} has joints {', '.join(context.robot.joint_names)}; train one on this "
+            "robot's data (python -m gpd_viz train DATA --out FILE) and give it with --checkpoint"
+        )
     guides = guides if guides is not None else PRESETS[planner.preset]
     guides = tuple(dataclasses.replace(g, scale=g.scale * options.scale) for g in guides)
     generator = torch.Generator(device=options.device).manual_seed(options.seed)
