@@ -251,7 +251,7 @@ class ExactChecker:
         return None
 
     def collision(self, q) -> str | None:
-        """Why configuration q (7,) collides, or None if it does not. Limits are not checked."""
+        """Why configuration q (D,) collides, or None if it does not. Limits are not checked."""
         pb, c, body = self._pb, self.client, self.body
         values = [[float(v)] for v, _ in zip(q, self._arm)]
         pb.resetJointStatesMultiDof(body, self._arm, values, physicsClientId=c)  # one call, not one per joint
@@ -293,7 +293,7 @@ class ExactChecker:
         return None
 
     def config_problem(self, q) -> str | None:
-        """Why configuration q (7,) is invalid (limits, then collisions), or None if valid."""
+        """Why configuration q (D,) is invalid (limits, then collisions), or None if valid."""
         return self.limit_violation(q) or self.collision(q)
 
     def check_path(self, path, max_step: float = MAX_STEP) -> Verdict:
@@ -315,7 +315,7 @@ class SphereChecker:
     ``margin`` inflates every sphere (metres): positive values keep planners away from
     obstacles, and the check stays conservative with any margin >= 0.
 
-    ``ends``, the start and goal (7,) that the planner's paths are pinned to, give the paths an allowance
+    ``ends``, the start and goal (D,) that the planner's paths are pinned to, give the paths an allowance
     (:meth:`path_allowance`). The spheres reach up to a few millimetres past the meshes pybullet
     collides, so a start or goal that pybullet passes may still overlap an obstacle under the spheres. A
     pinned end cannot move: without the allowance every path of such a problem would be flagged colliding,

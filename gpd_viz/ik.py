@@ -48,7 +48,7 @@ def solve(
     generator: torch.Generator | None = None,
     options: IKOptions = IKOptions(),
 ) -> torch.Tensor:
-    """One joint configuration (7,) reaching a pose, within limits.
+    """One joint configuration (D,) reaching a pose, within limits.
 
     Among converged solutions, those for which ``valid(q (K, 7)) -> bool (K,)`` holds (e.g. collision-free)
     are preferred, and the one nearest ``near`` (default: the first seed) is returned.

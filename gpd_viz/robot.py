@@ -37,6 +37,8 @@ ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # the Panda's usual "ready" pose
 SPHERES_FILE = Path(__file__).with_name("assets") / "panda_spheres.json"
 FINE_SPHERES_FILE = SPHERES_FILE.with_name("panda_spheres_1cm.json")  # obstacle spheres within 1 cm of the hulls
+# How data sets and priors name their robot; this one also stands for every record that names none.
+PANDA_RECORD = {"urdf": "franka_panda/panda.urdf", "joints": list(ARM_JOINTS)}
 SPHERES_ENV = "GPD_VIZ_SPHERES"  # names another sphere file for every Robot built without one
 
 
@@ -426,6 +428,14 @@ class Robot:
         return self.chain.joints
 
     @property
+    def ready(self) -> tuple[float, ...]:
+        """A neutral pose to seed IK and data from: the Panda's :data:`READY`; for another arm, the middle of
+        each joint's range."""
+        if self.joint_names == ARM_JOINTS:
+            return READY
+        return tuple(float(lo + hi) / 2 for lo, hi in self.chain.limits)
+
+    @property
     def dof(self) -> int:
         return self.chain.dof
 
@@ -584,3 +594,10 @@ def scene_robot(scene: Scene, *, device: torch.device | str | None = None, dtype
 @functools.lru_cache(maxsize=8)
 def _shared(setup: RobotSetup, device: str, dtype: torch.dtype) -> Robot:
     return Robot.of(setup, device=device, dtype=dtype)
+
+
+def robot_record(setup: RobotSetup) -> dict:
+    """The robot a data set or prior is for: its URDF as the set-up names it, and its joints in order."""
+    if setup.urdf is None:
+        return dict(PANDA_RECORD)
+    return {"urdf": setup.urdf, "joints": list(read_chain(setup.urdf).joints)}

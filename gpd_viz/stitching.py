@@ -63,7 +63,7 @@ class WindowCheck:
 
 @dataclass(frozen=True, kw_only=True)
 class StitchAttempt:
-    from_config: np.ndarray  # (7,)
+    from_config: np.ndarray  # (D,)
     target: tuple[int, int]  # (candidate, waypoint)
     success: bool
     time_s: float
@@ -81,6 +81,7 @@ class Smoothed:
 @dataclass
 class StitchResult:
     success: bool
+    dof: int = 7  # joints of the robot, for the empty path of a stitching without segments
     segments: list[Segment] = field(default_factory=list)
     checks: list[WindowCheck] = field(default_factory=list)
     attempts: list[StitchAttempt] = field(default_factory=list)
@@ -90,9 +91,9 @@ class StitchResult:
 
     @property
     def path(self) -> np.ndarray:
-        """The stitched path (K, 7): segments joined, shared endpoints once."""
+        """The stitched path (K, D): segments joined, shared endpoints once."""
         parts = [s.path if k == 0 else s.path[1:] for k, s in enumerate(self.segments)]
-        return np.concatenate(parts) if parts else np.zeros((0, 7))
+        return np.concatenate(parts) if parts else np.zeros((0, self.dof))
 
     @property
     def final(self) -> np.ndarray:
@@ -120,7 +121,7 @@ def stitch_steps(
     t0 = clock.now()
     candidates = np.asarray(candidates, dtype=np.float64)
     h = candidates.shape[1]
-    result = StitchResult(False)
+    result = StitchResult(False, dof=candidates.shape[-1])
     verdicts: dict[tuple[int, int], WindowCheck] = {}
 
     def segment_check(c: int, k: int) -> WindowCheck:

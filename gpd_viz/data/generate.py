@@ -30,6 +30,7 @@ import numpy as np
 
 from ..clock import Clock
 from ..ray_cluster import init_ray
+from ..scene import RobotSetup
 from .packing import packed_shards, part_paths, read_part_arrays, shard_files, shard_index
 
 FORMAT = "gpd_viz.dataset/1"
@@ -44,6 +45,10 @@ class GenConfig:
     seed: int = 0
     time_limit: float = 1.0  # s of OMPL per problem, on `clock`
     finger_opening: float = 0.04
+    # The robot (scene JSON's robot fields): None, the Panda with its shipped spheres and hand.
+    urdf: str | None = None
+    spheres: str | None = None
+    tool_link: str | None = None
     # "cpu": the time limit counts the worker's CPU seconds, so a loaded machine rejects no more problems
     clock: str = "wall"
 
@@ -67,6 +72,10 @@ class GenConfig:
     def shards(self) -> int:
         return -(-self.scenes // self.shard_size)
 
+    @property
+    def robot(self) -> RobotSetup:
+        return RobotSetup(self.urdf, self.finger_opening, (), self.spheres, self.tool_link)
+
 
 def shard_path(out: Path, index: int) -> Path:
     return out / f"shard_{index:05d}.npz"
@@ -79,18 +88,20 @@ def _usable_scene(config: GenConfig, family: str, name: str, rng: np.random.Gene
     """The first of up to :data:`SCENE_TRIES` draws of ``family`` that gives two tasks (from two regions, for a
     hard family): (scene, its open exact checker, tasks, their regions, neutral configurations), or None."""
     from ..collision import ExactChecker
-    from ..scene import JointGoal, RobotSetup, Scene
+    from ..scene import JointGoal, Scene
     from .scenegen import HARD_FAMILIES, family_scene, neutral, solve_targets
 
-    zero = (0.0,) * 7
+    zero = (0.0,) * robot.dof
     for _ in range(SCENE_TRIES):
         obstacles, targets = family_scene(family, rng)
-        scene = Scene(name, tuple(obstacles), zero, JointGoal(zero), RobotSetup(None, config.finger_opening))
+        scene = Scene(name, tuple(obstacles), zero, JointGoal(zero), config.robot)
         checker = ExactChecker(scene, robot)
         solved = solve_targets(targets, checker, rng, count=config.problems_per_scene + 1)
         tasks, regions = [q for q, _ in solved], [t.region for _, t in solved]
         homes = [
-            q for q in (neutral(rng) for _ in range(config.problems_per_scene)) if checker.config_problem(q) is None
+            q
+            for q in (neutral(rng, robot.ready) for _ in range(config.problems_per_scene))
+            if checker.config_problem(q) is None
         ]
         if len(tasks) >= 2 and (family not in HARD_FAMILIES or len(set(regions)) >= 2):
             return scene, checker, tasks, regions, homes
@@ -107,7 +118,7 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
 
     rng = np.random.default_rng([config.seed, scene_index])
     family = config.families[scene_index % len(config.families)]
-    robot = Robot(finger_opening=config.finger_opening)
+    robot = Robot.of(config.robot)
     found = _usable_scene(config, family, f"{family}_{scene_index}", rng, robot)
     if found is None:
         stats["scene_without_tasks"] += 1
@@ -142,6 +153,7 @@ def make_shard(config: GenConfig, index: int, out: Path) -> dict:
     """Generate shard ``index`` and write it atomically. Returns its stats."""
     import torch
 
+    from ..robot import robot_record
     from ..scene import scene_to_dict
 
     torch.set_num_threads(1)  # one process per core: threads would only fight
@@ -160,12 +172,13 @@ def make_shard(config: GenConfig, index: int, out: Path) -> dict:
                 kinds.append(kind)
                 scenes[scene_index] = {k: v for k, v in scene_to_dict(scene).items() if k not in ("start", "goal")}
     stats_out = dict(stats, seconds=time.perf_counter() - t0)
+    dof = len(robot_record(config.robot)["joints"])
     path = shard_path(out, index)
     tmp = path.with_suffix(".tmp.npz")
     np.savez(
         tmp,
-        alpha=np.array(alphas, dtype=np.float32).reshape(-1, 7, 8),
-        waypoints=np.array(waypoints, dtype=np.float32).reshape(-1, 50, 7),
+        alpha=np.array(alphas, dtype=np.float32).reshape(-1, dof, 8),
+        waypoints=np.array(waypoints, dtype=np.float32).reshape(-1, 50, dof),
         scene_id=np.array(scene_ids, dtype=np.int64),
         kind=np.array(kinds, dtype=str),
         scenes=np.array(json.dumps(scenes)),
@@ -178,6 +191,8 @@ def make_shard(config: GenConfig, index: int, out: Path) -> dict:
 
 def prepare(config: GenConfig, out: Path) -> list[int]:
     """Create or re-open the output folder; return the shards still to make."""
+    from ..robot import robot_record
+
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write_test"
@@ -186,7 +201,7 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
     except OSError as e:
         raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
     meta = out / "dataset.json"
-    wanted = {"format": FORMAT, "config": dataclasses.asdict(config)}
+    wanted = {"format": FORMAT, "config": dataclasses.asdict(config), "robot": robot_record(config.robot)}
     wanted["config"]["families"] = list(config.families)
     if meta.exists():
         try:
@@ -207,17 +222,18 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
     for stale in out.glob("*.tmp.npz"):  # a shard that was being written when a job died
         stale.unlink()
     packed = packed_shards(out)
-    return [k for k in range(config.shards) if k not in packed and not _readable(shard_path(out, k))]
+    dof = len(wanted["robot"]["joints"])
+    return [k for k in range(config.shards) if k not in packed and not _readable(shard_path(out, k), dof)]
 
 
-def _readable(path: Path) -> bool:
+def _readable(path: Path, dof: int) -> bool:
     """A finished shard: present and loadable (a truncated or corrupt one is made again)."""
     if not path.exists():
         return False
     try:
         with np.load(path) as shard:
             json.loads(str(shard["stats"]))
-            return shard["alpha"].shape[1:] == (7, 8)
+            return shard["alpha"].shape[1:] == (dof, 8)
     except Exception:  # any damage: np.load raises several kinds
         print(f"warning: {path} is damaged; it will be made again")
         return False

@@ -232,9 +232,9 @@ def family_scene(family: str, rng: np.random.Generator) -> tuple[list[Obstacle],
 # ----------------------------------------------------------------------------- problems
 
 
-def neutral(rng: np.random.Generator) -> tuple[float, ...]:
-    """The ready pose plus U(0, 0.25) rad per joint."""
-    return tuple(float(v) for v in np.array(READY) + rng.uniform(0.0, 0.25, 7))
+def neutral(rng: np.random.Generator, ready: tuple[float, ...] = READY) -> tuple[float, ...]:
+    """The ready pose (:attr:`Robot.ready`) plus U(0, 0.25) rad per joint."""
+    return tuple(float(v) for v in np.array(ready) + rng.uniform(0.0, 0.25, len(ready)))
 
 
 def solve_targets(
@@ -254,8 +254,8 @@ def solve_targets(
     order = rng.permutation(len(targets))
     positions = torch.tensor(np.array([targets[k].position for k in order]), dtype=robot.dtype)
     quats = torch.tensor([quat(targets[k].rotation) for k in order], dtype=robot.dtype)
-    ready = torch.tensor(READY, dtype=robot.dtype)
-    seeds = ready.expand(len(order), 1, 7)
+    ready = torch.tensor(robot.ready, dtype=robot.dtype)
+    seeds = ready.expand(len(order), 1, robot.dof)
     generator = torch.Generator().manual_seed(int(rng.integers(2**31)))
     options = IKOptions(num_seeds=seeds_per_target)
     q, done = solve_batch(robot, positions, quats, seeds=seeds, generator=generator, options=options)

@@ -8,7 +8,8 @@
               "date", "space", "parameters", "command", "robot": {"urdf", "joints"}, ...}}
 
 ``card["robot"]`` names the robot the prior was trained for, its URDF and its joints in the model's channel
-order; a card without it is the Panda's (:data:`PANDA`), as every checkpoint was before robots were named.
+order; a card without it is the Panda's (:data:`~gpd_viz.robot.PANDA_RECORD`), as every checkpoint was
+before robots were named.
 
 Only tensors, lists, dicts, str, int, float and bool, so loading runs no pickled code.
 """
@@ -21,7 +22,8 @@ from pathlib import Path
 
 import torch
 
-from .dataset import PANDA, Normalisation
+from ..robot import PANDA_RECORD
+from .dataset import Normalisation
 from .denoiser import ModelConfig, TemporalUNet
 
 FORMAT = "gpd_viz.checkpoint/1"
@@ -115,7 +117,7 @@ def load_checkpoint(
         )
     if not isinstance(obj["card"], dict):
         raise ValueError(f"{path}: card must be a dict, got {type(obj['card']).__name__}")
-    card = {**obj["card"], "robot": _robot(path, obj["card"].get("robot", PANDA), config.channels)}
+    card = {**obj["card"], "robot": _robot(path, obj["card"].get("robot", PANDA_RECORD), config.channels)}
     model = TemporalUNet(config)
     _check_weights(path, model, obj["ema_state_dict"])
     model.load_state_dict(obj["ema_state_dict"])
@@ -155,7 +157,7 @@ def write_model_card(checkpoint_path: str | Path) -> Path:
     obj = read_checkpoint(checkpoint_path)
     config, card = obj["config"], obj["card"]
     data = card.get("data", {})
-    robot = card.get("robot", PANDA)
+    robot = card.get("robot", PANDA_RECORD)
     widths = [config["base"] * m for m in config["mults"]]
     lines = [
         f"# {checkpoint_path.name}: GPD prior ({card.get('space', config['space'])} space)",

@@ -32,11 +32,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..robot import ARM_JOINTS
+from ..robot import PANDA_RECORD
 
 MIN_RANGE = 1e-3  # rad; a joint that never moves in the data would otherwise divide by 0
-# The robot of a data set or checkpoint that names none: every one made before robots were named.
-PANDA = {"urdf": "franka_panda/panda.urdf", "joints": list(ARM_JOINTS)}
 
 
 @dataclass(frozen=True)
@@ -91,7 +89,7 @@ class TrainingData:
     families: list[str]
     path: str
     config: dict  # dataset.json
-    robot: dict  # {"urdf": file name, "joints": names in channel order}: dataset.json's "robot", else PANDA
+    robot: dict  # {"urdf": file name, "joints": names in channel order}: dataset.json's "robot", else PANDA_RECORD
 
 
 def load_dataset(directory: str | Path, space: str, limit: int | None = None) -> TrainingData:
@@ -144,7 +142,7 @@ def load_dataset(directory: str | Path, space: str, limit: int | None = None) ->
         raise ValueError(f"{directory}: holds {x.shape[0]} trajectories, fewer than the {limit} asked for")
     inner = config.get("config")
     families = config.get("families", inner.get("families", []) if isinstance(inner, dict) else [])
-    robot = config.get("robot", PANDA)
+    robot = config.get("robot", PANDA_RECORD)
     joints = robot.get("joints") if isinstance(robot, dict) else None
     if not isinstance(joints, list) or len(joints) != x.shape[1]:
         raise ValueError(

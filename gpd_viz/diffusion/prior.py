@@ -79,7 +79,7 @@ def prior_steps(
     goal: torch.Tensor,
     generator: torch.Generator | None = None,
 ) -> Iterator[PriorStep]:
-    """Yield the T steps of unguided sampling of n trajectories from start to goal (radians, (7,) or (n, 7))."""
+    """Yield the T steps of unguided sampling of n trajectories from start to goal (radians, (D,) or (n, D))."""
     config = model.config
     if int(schedule.model_steps[-1]) != config.T - 1:  # a respaced schedule also ends at T - 1
         raise ValueError(

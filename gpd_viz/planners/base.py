@@ -43,7 +43,7 @@ class Options:
 
 @dataclass(kw_only=True)
 class Plan:
-    path: np.ndarray | None  # (K, 7), or None on failure
+    path: np.ndarray | None  # (K, D), or None on failure
     time_denoise_s: float = 0.0
     time_stitch_s: float = 0.0
     time_total_s: float = 0.0

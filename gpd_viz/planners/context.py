@@ -25,8 +25,8 @@ class Context:
     robot: Robot
     exact: ExactChecker
     spheres: SphereChecker  # with the start and goal as its pinned ends
-    start: np.ndarray  # (7,)
-    goal: np.ndarray  # (7,): the joint goal, or the IK solution of a pose goal
+    start: np.ndarray  # (D,)
+    goal: np.ndarray  # (D,): the joint goal, or the IK solution of a pose goal
 
     @classmethod
     def build(cls, scene: Scene, device: torch.device | str = "cpu", seed: int = 0) -> Context:

@@ -18,7 +18,6 @@ from ..costs import Guide
 from ..diffusion.sampler import Step, decode
 from ..planners import Context
 
-HAND = "panda_hand"
 ARROWS = 10  # gradient arrows per sample: ten keep 7 guides x 32 samples readable
 
 
@@ -53,9 +52,9 @@ class StepFrame:
 
 
 def hand_positions(context: Context, q: torch.Tensor) -> np.ndarray:
-    """(..., 7) joint batches -> (..., 3) hand positions, in one FK call."""
+    """(..., D) joint batches -> (..., 3) positions of the tool link (the Panda's hand), in one FK call."""
     with torch.no_grad():
-        pose = context.robot.link_pose(q.to(context.robot.dtype), HAND)
+        pose = context.robot.link_pose(q.to(context.robot.dtype))
     # A copy: a frame keeps its arrays for the whole run, and a view would keep the 4 x 4 poses with them.
     return pose[..., :3, 3].cpu().numpy().copy()
 

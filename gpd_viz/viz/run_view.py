@@ -252,7 +252,7 @@ class RunView:
         stitched: bool = False,
     ) -> None:
         """Draw one step, all samples or only ``focus`` (guide, sample) with the others' paths dimmed; the
-        ghost robot stands at ``ghost`` (7,), by default at ``waypoint`` of the best trajectory. Arrows are
+        ghost robot stands at ``ghost`` (D,), by default at ``waypoint`` of the best trajectory. Arrows are
         drawn for each guide's best and worst sample, or for the focused one; above MANY_SAMPLES samples,
         paths and control polygons for each guide's lowest-cost ones (``every``: all arrows and paths).
         Once ``stitched``, the samples' paths are grey, and with many samples hidden: lines in front of the

@@ -84,7 +84,7 @@ class PreparedScene:
     scene: Scene
     urdf: yourdfpy.URDF
     robot: Robot  # the scene's, in float64
-    goal_joints: np.ndarray | None  # (7,) the planner's goal; None when IK found no solution for a pose goal
+    goal_joints: np.ndarray | None  # (D,) the planner's goal; None when IK found no solution for a pose goal
     goal_problem: str | None  # why goal_joints is None
     outline: np.ndarray  # (N, 3) points whose convex hull holds the robot (at start and goal), goal and obstacles
     held: tuple[tuple[Box, np.ndarray, bool], ...] = ()  # held boxes: world pose (4, 4) at start / at goal (True)

@@ -27,7 +27,7 @@ def counted(n: int, noun: str, plural: str | None = None) -> str:
 @dataclass(frozen=True)
 class StitchEvent:
     text: str
-    configuration: np.ndarray  # (7,) where the event happens, for the ghost robot
+    configuration: np.ndarray  # (D,) where the event happens, for the ghost robot
     hand: np.ndarray  # (3,) the hand there, for the marker
 
 
