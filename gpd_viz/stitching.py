@@ -81,13 +81,13 @@ class Smoothed:
 @dataclass
 class StitchResult:
     success: bool
-    dof: int = 7  # joints of the robot, for the empty path of a stitching without segments
     segments: list[Segment] = field(default_factory=list)
     checks: list[WindowCheck] = field(default_factory=list)
     attempts: list[StitchAttempt] = field(default_factory=list)
     failure: str | None = None
     time_s: float = 0.0
     smoothed: Smoothed | None = None
+    dof: int = 7  # joints of the robot, for the empty path of a stitching without segments
 
     @property
     def path(self) -> np.ndarray:
