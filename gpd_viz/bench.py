@@ -166,6 +166,16 @@ class Task:
     planners: tuple[str, ...]
 
 
+def one_robot(problems: list[Problem]) -> None:
+    """ValueError if the problems are for more than one robot: one run's planners and prior are one robot's."""
+    counts: dict[str, int] = defaultdict(int)
+    for p in problems:
+        counts[str(Path(p.scene.robot.urdf).resolve()) if p.scene.robot.urdf else "the Panda"] += 1
+    if len(counts) > 1:
+        found = ", ".join(f"{Path(urdf).name}: {n}" for urdf, n in counts.items())
+        raise ValueError(f"--problems: the problems are for {len(counts)} robots ({found}); bench one at a time")
+
+
 def make_tasks(problems: list[Problem], planners: list[str], seed: int, done: Iterable[tuple] = ()) -> list[Task]:
     """The k-th problem of each set with seed ``seed + k``, and the planners without a record in ``done``
     (:attr:`Record.key`). Seeds count within a set, so a set that grows or a set added to the run leaves

@@ -211,7 +211,16 @@ def _bench(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from .bench import format_replays, format_tables, make_tasks, resume_run, run_options, run_tasks, write_run
+    from .bench import (
+        format_replays,
+        format_tables,
+        make_tasks,
+        one_robot,
+        resume_run,
+        run_options,
+        run_tasks,
+        write_run,
+    )
 
     out = Path(args.json) if args.json else None
     try:
@@ -224,6 +233,11 @@ def _bench(args: argparse.Namespace) -> int:
     problems = _bench_problems(args)
     if not problems:
         print("error: no problems to run", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        one_robot(problems)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     tasks = make_tasks(problems, [p.name for p in planners], args.seed, (r.key for r in records))
     total = len(problems) * len(planners)

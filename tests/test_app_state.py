@@ -8,13 +8,14 @@ import numpy as np
 import viser
 
 from conftest import SCENES
-from gpd_viz.planners import Context
+from gpd_viz.planners import Context, Options
 from gpd_viz.scene import load_scene
 from gpd_viz.stitching import Segment, StitchResult
 from gpd_viz.viz import run_panel
+from gpd_viz.viz.app import App
 from gpd_viz.viz.history import RunHistory
 from gpd_viz.viz.scene_view import SceneView, prepare
-from utils import free_port, shown_joints
+from utils import free_port, shown_joints, wait_until, xarm6_scene
 
 
 def test_the_goal_ghost_stands_at_the_planners_goal():
@@ -61,3 +62,18 @@ def test_stitch_verdict_says_what_was_stitched():
     assert run_panel.stitch_verdict(failed, run, 12) == (
         "**Stitching failed:** no stitch from candidate 3 at waypoint 7 (4 attempts) (0.5 s)"
     )
+
+
+def test_a_scene_of_another_robot_is_refused_and_the_one_on_show_stays(tmp_path):
+    """The page's robots are built once per server: a scene for the xArm6 is not shown over the Panda's."""
+    path = SCENES / "dresser.json"
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        app = App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=2), 64)
+        other = xarm6_scene(tmp_path)
+        assert not app.open(lambda: load_scene(other), other.name)
+        assert app.prepared.scene.name == "dresser"
+        wait_until(lambda: "Still showing **dresser**" in app.status, "the refusal")
+        assert "robot.urdf: its robot xarm6_robot.urdf is not the one on show (panda.urdf)" in app.status
+    finally:
+        server.stop()

@@ -32,6 +32,7 @@ from gpd_viz.bench import (
 from gpd_viz.diffusion.denoiser import Space
 from gpd_viz.importers import load_problems
 from gpd_viz.planners import DEFAULT_CHECKPOINTS, Options, Planner, get_planner
+from utils import xarm6_scene
 
 CUBBY = SCENES / "heldout" / "cubby"
 
@@ -350,6 +351,15 @@ def test_ray_local_cluster_runs_the_tasks(tmp_path):
 def test_bench_bad_scale_options(capsys, args, message):
     code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "gpd", "-q", *args])
     assert code == 2 and message in capsys.readouterr().err
+
+
+def test_bench_refuses_problems_of_two_robots(tmp_path, capsys):
+    (tmp_path / "dresser.json").write_text((SCENES / "dresser.json").read_text())
+    xarm6_scene(tmp_path)
+    code = cli.main(["bench", "--problems", str(tmp_path), "--planners", "rrt-connect", "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and "the problems are for 2 robots (" in err and "xarm6_robot.urdf: 1" in err, err
+    assert "bench one at a time" in err
 
 
 def test_resume_from_a_file_that_is_not_bench_records(tmp_path, capsys):

@@ -238,3 +238,22 @@ def components(path: Path, store=None) -> dict[str, dict[str, list]]:
             if ":" in name:  # Archetype:field; not the row ids and time columns
                 entity.setdefault(name, []).extend(batch.column(name).to_pylist())
     return found
+
+
+def xarm6_scene(folder: Path) -> Path:
+    """A scene file for pybullet_data's xArm6 (6 joints) in ``folder``, with a one-sphere model of its tool link:
+    enough to load and check, not to plan well."""
+    import pybullet_data
+
+    urdf = Path(pybullet_data.getDataPath()) / "xarm" / "xarm6_robot.urdf"
+    spheres = {"link6": [{"center": [0.0, 0.0, 0.0], "radius": 0.05}]}
+    (folder / "xarm6_spheres.json").write_text(json.dumps({"obstacle_spheres": spheres, "self_spheres": spheres}))
+    scene = {
+        "robot": {"urdf": str(urdf), "spheres": "xarm6_spheres.json", "finger_opening": 0.0},
+        "obstacles": [],
+        "start": [0.0, 0.3, -0.6, 0.0, 0.3, 0.0],
+        "goal": {"joints": [0.5, 0.3, -0.6, 0.0, 0.3, 0.0]},
+    }
+    path = folder / "xarm6.json"
+    path.write_text(json.dumps(scene))
+    return path

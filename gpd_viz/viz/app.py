@@ -55,6 +55,20 @@ def scene_choices(scenes_dir: Path, first: Path) -> tuple[dict[str, Path], str]:
     return {str(first): first, **choices}, str(first)
 
 
+def _same_robot(new: PreparedScene, shown: PreparedScene) -> None:
+    """SceneError (after closing ``new``) if ``new`` is for another robot: the page's robots are built once."""
+    if new.robot.urdf.resolve() == shown.robot.urdf.resolve():
+        return
+    if new.context is not None:
+        new.context.close()
+    raise SceneError(
+        new.scene.source,
+        "robot.urdf",
+        f"its robot {new.robot.urdf.name} is not the one on show ({shown.robot.urdf.name}); "
+        "start the app on this scene for its robot",
+    )
+
+
 def set_choices(selection: Selection) -> tuple[dict[str, Scene], str]:
     """Dropdown labels to the problems of an open set, and the label of the selected one."""
     labels = problem_labels(selection.problems)
@@ -153,6 +167,11 @@ class App:
         return self._prepared
 
     @property
+    def status(self) -> str:
+        """The scene panel's text: what is on show, or why a scene could not be."""
+        return self._status.content
+
+    @property
     def scene_dropdown(self) -> viser.GuiDropdownHandle:
         return self._dropdown
 
@@ -173,6 +192,7 @@ class App:
             self._loop.post(lambda: setattr(self._status, "content", f"Loading `{label}`..."))
             try:
                 prepared = prepare(read(), self._device, self._seed)
+                _same_robot(prepared, self._prepared)
             except SceneError as e:
                 text = error_markdown(e, label, self._prepared.scene)
                 self._loop.call(lambda: setattr(self._status, "content", text))
