@@ -11,6 +11,7 @@ import os
 import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .clock import Clock
@@ -66,6 +67,7 @@ def _datagen(args: argparse.Namespace) -> int:
             time_limit=args.time_limit,
             finger_opening=args.finger_opening,
             clock=args.clock,
+            robot=args.robot,
         )
         t0 = time.perf_counter()
         summary = run(config, args.out, args.workers, args.ray_address, progress=not args.quiet)
@@ -108,6 +110,37 @@ def _pack(args: argparse.Namespace) -> int:
     if not parts:
         print(f"{args.folder}: no finished shards to pack")
     return EXIT_OK
+
+
+def _robot_prepare(args: argparse.Namespace) -> int:
+    from .robot_card import prepare_robot
+    from .sphere_fit import EXCESS
+
+    try:
+        prepare_robot(Path(args.urdf), Path(args.out), excess=None if args.coarse else EXCESS, tool_link=args.tool_link)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    return EXIT_OK
+
+
+def _add_robot(commands) -> None:
+    robot = commands.add_parser("robot", help="prepare another arm: its collision spheres and card")
+    actions = robot.add_subparsers(dest="action", required=True, metavar="action")
+    prepare = actions.add_parser(
+        "prepare",
+        help="fit a URDF's collision spheres, estimate its self-collision pairs, write its card",
+        description="Writes OUT/robot.json (joints, limits, tool link, fingers, ready pose, sphere counts), "
+        "OUT/spheres.json and OUT/spheres.txt (the fit's report). Scenes name the folder as robot.card, and "
+        "datagen takes it as --robot.",
+    )
+    prepare.add_argument("urdf", help="the arm's URDF: a serial chain of revolute joints")
+    prepare.add_argument("--out", required=True, help="the robot's folder, e.g. robots/iiwa")
+    prepare.add_argument("--tool-link", default=None, help="the link pose goals refer to (default: the URDF's last)")
+    prepare.add_argument(
+        "--coarse", action="store_true", help="obstacle spheres = the coarse self set (fast; default: within 1 cm)"
+    )
+    prepare.set_defaults(run=_robot_prepare)
 
 
 def _add_pack(commands) -> None:
@@ -207,7 +240,6 @@ def _bench_problems(args: argparse.Namespace) -> list:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from tqdm import tqdm
 
@@ -316,6 +348,9 @@ def _add_datagen(commands) -> None:
         "loaded machine rejects no more problems than a quiet one",
     )
     gen.add_argument("--finger-opening", type=float, default=0.04)
+    gen.add_argument(
+        "--robot", default=None, help="a prepared robot's folder (python -m gpd_viz robot prepare); default: the Panda"
+    )
     gen.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local processes")
     gen.add_argument(
         "--ray-address", default=None, help="run on a Ray cluster: an address, 'auto', or 'local' for a local one"
@@ -454,7 +489,7 @@ def _add_reports(commands) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gpd-viz", description="Guided Polynomial Diffusion motion planning")
     commands = parser.add_subparsers(dest="command", required=True, metavar="command")
-    for add in (_add_app, _add_check, _add_datagen, _add_pack, _add_testset, _add_bench, _add_reports):
+    for add in (_add_app, _add_check, _add_datagen, _add_pack, _add_testset, _add_bench, _add_reports, _add_robot):
         add(commands)
     from .diffusion.train import register as register_train
 

@@ -38,7 +38,7 @@ READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # the Panda's usual "read
 SPHERES_FILE = Path(__file__).with_name("assets") / "panda_spheres.json"
 FINE_SPHERES_FILE = SPHERES_FILE.with_name("panda_spheres_1cm.json")  # obstacle spheres within 1 cm of the hulls
 # How data sets and priors name their robot; this one also stands for every record that names none.
-PANDA_RECORD = {"urdf": "franka_panda/panda.urdf", "joints": list(ARM_JOINTS)}
+PANDA_RECORD = {"urdf": "pybullet_data:franka_panda/panda.urdf", "joints": list(ARM_JOINTS)}
 SPHERES_ENV = "GPD_VIZ_SPHERES"  # names another sphere file for every Robot built without one
 
 
@@ -597,7 +597,11 @@ def _shared(setup: RobotSetup, device: str, dtype: torch.dtype) -> Robot:
 
 
 def robot_record(setup: RobotSetup) -> dict:
-    """The robot a data set or prior is for: its URDF as the set-up names it, and its joints in order."""
+    """The robot a data set or prior is for: its URDF (one of pybullet_data's as ``pybullet_data:PATH``, so that
+    the record reads alike on every machine) and its joints in order."""
+    from .robot_card import urdf_reference
+
     if setup.urdf is None:
         return dict(PANDA_RECORD)
-    return {"urdf": setup.urdf, "joints": list(read_chain(setup.urdf).joints)}
+    reference = urdf_reference(Path(setup.urdf), Path(setup.card or Path(setup.urdf).parent))
+    return {"urdf": reference, "joints": list(read_chain(setup.urdf).joints)}

@@ -79,6 +79,7 @@ class RobotSetup:
     attached: tuple[Attached, ...] = ()  # objects in the hand: part of the robot for costs and verdicts
     spheres: str | None = None  # the collision-sphere file; None: the Panda's shipped one
     tool_link: str | None = None  # None: the URDF's, the link the last joint carries (the Panda's hand)
+    card: str | None = None  # the prepared robot folder that gave urdf, spheres and tool_link, if one did
 
 
 @dataclass(frozen=True)
@@ -278,11 +279,22 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
     robot_obj = r.get(data, "robot", "", required=False, default={})
     if not isinstance(robot_obj, dict):
         raise r.fail("robot", f"must be an object, got {_kind(robot_obj)}")
-    unknown = set(robot_obj) - {"urdf", "spheres", "tool_link", "finger_opening", "attached"}
+    unknown = set(robot_obj) - {"card", "urdf", "spheres", "tool_link", "finger_opening", "attached"}
     if unknown:
         raise r.fail("robot", f"unknown field(s): {', '.join(sorted(unknown))}")
+    card = _robot_file(r, robot_obj.get("card"), "robot.card", source)
+    if card is not None and {"urdf", "spheres"} & set(robot_obj):
+        raise r.fail("robot.card", "a prepared robot names its URDF and spheres itself: give card, or urdf and spheres")
     urdf, spheres = (_robot_file(r, robot_obj.get(key), f"robot.{key}", source) for key in ("urdf", "spheres"))
     tool_link = r.optional_string(robot_obj.get("tool_link"), "robot.tool_link")
+    if card is not None:
+        from .robot_card import load_card
+
+        try:
+            prepared = load_card(card)
+        except (OSError, ValueError) as e:
+            raise r.fail("robot.card", str(e)) from None
+        urdf, spheres, tool_link = str(prepared.urdf), str(prepared.spheres), tool_link or prepared.tool_link
     dof = ARM_DOF if urdf is None else None  # another robot's joint count is its URDF's
     opening = r.number(robot_obj.get("finger_opening", DEFAULT_FINGER_OPENING), "robot.finger_opening")
     if not 0.0 <= opening <= 0.1:
@@ -310,7 +322,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
         obstacles=obstacles,
         start=_joints(r, r.get(data, "start", ""), "start", dof),
         goal=_goal(r, r.get(data, "goal", ""), "goal", dof),
-        robot=RobotSetup(urdf, opening, attached, spheres, tool_link),
+        robot=RobotSetup(urdf, opening, attached, spheres, tool_link, card),
         source=source,
         meta=meta,
     )
@@ -378,7 +390,7 @@ def scene_to_dict(scene: Scene) -> dict:
         if scene.goal.candidates:
             goal["candidates"] = [list(c) for c in scene.goal.candidates]
     robot: dict = {"finger_opening": scene.robot.finger_opening}
-    for key in ("urdf", "spheres", "tool_link"):
+    for key in ("card", "tool_link") if scene.robot.card is not None else ("urdf", "spheres", "tool_link"):
         if getattr(scene.robot, key) is not None:
             robot[key] = getattr(scene.robot, key)
     if scene.robot.attached:

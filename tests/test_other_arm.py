@@ -4,6 +4,7 @@ Nothing on the way may assume the Panda's 7 joints or its link names."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -20,45 +21,41 @@ pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("one_thread")]
 JOINTS = [f"joint{i}" for i in range(1, 7)]
 
 
+def gpd_viz(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "gpd_viz", *args], cwd=ROOT, capture_output=True, text=True, timeout=900
+    )
+
+
 @pytest.fixture(scope="module")
 def xarm(tmp_path_factory) -> dict[str, Path]:
-    """The xArm6's sphere file (the coarse set, fast to fit), a data set and a prior, and a scene of its data."""
+    """The xArm6 prepared (the coarse spheres, fast to fit), a data set and a prior of it, a scene of its data."""
     import pybullet_data
 
-    from gpd_viz.data.generate import GenConfig, run
     from gpd_viz.diffusion.train import TrainConfig, train
-    from gpd_viz.sphere_fit import fit_robot, sphere_document
 
     folder = tmp_path_factory.mktemp("xarm6")
     urdf = Path(pybullet_data.getDataPath()) / "xarm" / "xarm6_robot.urdf"
-    spheres = folder / "spheres.json"
-    spheres.write_text(json.dumps(sphere_document(urdf, fit_robot(urdf, None), None)))
-    config = GenConfig(
-        families=("tabletop", "dresser"),
-        scenes=2,
-        problems_per_scene=3,
-        shard_size=1,
-        seed=1,
-        time_limit=0.5,
-        finger_opening=0.0,
-        urdf=str(urdf),
-        spheres=str(spheres),
+    robot = folder / "robots" / "xarm6"
+    result = gpd_viz("robot", "prepare", str(urdf), "--out", str(robot), "--coarse")
+    assert result.returncode == 0, result.stderr
+    assert "self-collision sphere pairs" in result.stdout
+    data = folder / "data"
+    result = gpd_viz(
+        *("datagen", "--out", str(data), "--robot", str(robot), "--families", "tabletop,dresser", "--scenes", "2"),
+        *("--problems-per-scene", "3", "--shard-size", "1", "--seed", "1", "--time-limit", "0.5"),
+        *("--finger-opening", "0", "--workers", "1", "-q"),
     )
-    run(config, folder / "data", workers=1, progress=False)
+    assert result.returncode == 0, result.stderr
     prior = folder / "prior.pt"
-    train(replace_t(SMALL), folder / "data", prior, TrainConfig(steps=5, batch_size=4, quiet=True))
-    with np.load(folder / "data" / "shard_00000.npz") as shard:
+    train(dataclasses.replace(SMALL, T=8), data, prior, TrainConfig(steps=5, batch_size=4, quiet=True))
+    with np.load(data / "shard_00000.npz") as shard:
         scene = json.loads(str(shard["scenes"]))[str(int(shard["scene_id"][0]))]
         path = shard["waypoints"][0]
+    assert scene["robot"]["card"] == str(robot)  # the data's scenes name the prepared robot
     scene = {**scene, "start": path[0].tolist(), "goal": {"joints": path[-1].tolist()}}
     (folder / "scene.json").write_text(json.dumps(scene))
-    return {"urdf": urdf, "data": folder / "data", "prior": prior, "scene": folder / "scene.json"}
-
-
-def replace_t(config):
-    import dataclasses
-
-    return dataclasses.replace(config, T=8)  # a short schedule: the run below samples all of it
+    return {"urdf": urdf, "robot": robot, "data": data, "prior": prior, "scene": folder / "scene.json"}
 
 
 def test_the_data_and_the_prior_are_the_six_joint_arms(xarm):
@@ -66,7 +63,7 @@ def test_the_data_and_the_prior_are_the_six_joint_arms(xarm):
     from gpd_viz.diffusion.dataset import load_dataset
 
     meta = json.loads((xarm["data"] / "dataset.json").read_text())
-    assert meta["robot"] == {"urdf": str(xarm["urdf"]), "joints": JOINTS}
+    assert meta["robot"] == {"urdf": "pybullet_data:xarm/xarm6_robot.urdf", "joints": JOINTS}
     data = load_dataset(xarm["data"], "polynomial")
     assert data.x.shape[1:] == (6, 8) and len(data.x) >= 2
     assert load_dataset(xarm["data"], "waypoint").x.shape[1:] == (6, 50)
@@ -97,4 +94,4 @@ def test_the_panda_prior_is_refused_for_it(xarm, tmp_path):
     command = [sys.executable, str(ROOT / "app.py"), "--scene", str(xarm["scene"]), "--record", str(tmp_path / "x")]
     result = subprocess.run([*command, "--headless"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert result.returncode != 0
-    assert "gpd_panda.pt: a prior for franka_panda/panda.urdf" in result.stderr, result.stderr
+    assert "gpd_panda.pt: a prior for pybullet_data:franka_panda/panda.urdf" in result.stderr, result.stderr

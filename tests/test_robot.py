@@ -308,3 +308,65 @@ def test_another_arms_scene_takes_its_joint_count_and_draws(tmp_path):
     assert values == dict(zip(chain.joints, data["goal"]["joints"]))
     with pytest.raises(ValueError, match="7 joint values for a URDF with 6 arm joints: joint1, joint2"):
         urdf_configuration(urdf, [0.0] * 7, 0.0)
+
+
+def hand_made_card(folder: Path) -> Path:
+    """A prepared xArm6 folder written by hand (a one-sphere model): what ``robot prepare`` writes, without the
+    minutes of fitting."""
+    from gpd_viz.robot_card import CARD, FORMAT, SPHERES
+
+    folder.mkdir(parents=True)
+    spheres = {"link6": [{"center": [0.0, 0.0, 0.0], "radius": 0.05}]}
+    (folder / SPHERES).write_text(json.dumps({"obstacle_spheres": spheres, "self_spheres": spheres}))
+    chain = read_chain(other_arm(XARM6))
+    card = {
+        "format": FORMAT,
+        "name": folder.name,
+        "urdf": "pybullet_data:" + XARM6,
+        "joints": list(chain.joints),
+        "tool_link": chain.tool_link,
+        "fingers": [],
+        "ready": [0.0] * chain.dof,
+    }
+    (folder / CARD).write_text(json.dumps(card))
+    return folder
+
+
+def test_a_scene_takes_a_prepared_robot_by_its_folder(tmp_path):
+    from gpd_viz.robot import robot_record, scene_robot
+    from gpd_viz.robot_card import load_card
+    from gpd_viz.scene import load_scene, scene_from_dict, scene_to_dict
+
+    card = load_card(hand_made_card(tmp_path / "robots" / "xarm6"))
+    assert card.urdf == other_arm(XARM6).resolve() and card.joints == read_chain(other_arm(XARM6)).joints
+    scene = {"robot": {"card": "robots/xarm6"}, "obstacles": [], "start": [0.1] * 6, "goal": {"joints": [0.2] * 6}}
+    (tmp_path / "scene.json").write_text(json.dumps(scene))
+    loaded = load_scene(tmp_path / "scene.json")  # the card named relative to the scene's folder
+    assert (loaded.robot.urdf, loaded.robot.spheres) == (str(card.urdf), str(card.spheres))
+    assert scene_robot(loaded).dof == 6
+    assert scene_from_dict(scene_to_dict(loaded), source=loaded.source) == loaded
+    assert robot_record(loaded.robot) == {"urdf": "pybullet_data:" + XARM6, "joints": list(card.joints)}
+
+
+def test_a_card_that_does_not_fit_is_named(tmp_path):
+    from gpd_viz.robot_card import CARD, load_card
+    from gpd_viz.scene import SceneError, scene_from_dict
+
+    with pytest.raises(FileNotFoundError, match="robot.json not found: prepare the robot with python -m gpd_viz robot"):
+        load_card(tmp_path / "nowhere")
+    folder = hand_made_card(tmp_path / "xarm6")
+    card = json.loads((folder / CARD).read_text())
+    (folder / CARD).write_text(json.dumps({**card, "joints": card["joints"][:5]}))
+    with pytest.raises(ValueError, match="joints .* are not xarm6_robot.urdf's .*; prepare it again"):
+        load_card(folder)
+    (folder / CARD).write_text(json.dumps({**card, "ready": [0.0]}))
+    with pytest.raises(ValueError, match="ready: 1 values for 6 joints"):
+        load_card(folder)
+    (folder / CARD).write_text("{ not json")
+    with pytest.raises(ValueError, match="robot.json: not a readable card"):
+        load_card(folder)
+    data = {"obstacles": [], "start": [0.0] * 6, "goal": {"joints": [0.0] * 6}}
+    with pytest.raises(SceneError, match="robot.card: .*robot.json not found"):
+        scene_from_dict({**data, "robot": {"card": str(tmp_path / "nowhere")}})
+    with pytest.raises(SceneError, match="robot.card: a prepared robot names its URDF and spheres itself"):
+        scene_from_dict({**data, "robot": {"card": str(folder), "urdf": "x.urdf"}})

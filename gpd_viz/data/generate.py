@@ -45,10 +45,7 @@ class GenConfig:
     seed: int = 0
     time_limit: float = 1.0  # s of OMPL per problem, on `clock`
     finger_opening: float = 0.04
-    # The robot (scene JSON's robot fields): None, the Panda with its shipped spheres and hand.
-    urdf: str | None = None
-    spheres: str | None = None
-    tool_link: str | None = None
+    robot: str | None = None  # a prepared robot's folder (gpd_viz.robot_card); None: the Panda
     # "cpu": the time limit counts the worker's CPU seconds, so a loaded machine rejects no more problems
     clock: str = "wall"
 
@@ -73,8 +70,13 @@ class GenConfig:
         return -(-self.scenes // self.shard_size)
 
     @property
-    def robot(self) -> RobotSetup:
-        return RobotSetup(self.urdf, self.finger_opening, (), self.spheres, self.tool_link)
+    def robot_setup(self) -> RobotSetup:
+        """The scenes' robot: the Panda, or the prepared robot's card (read on each call: workers do too)."""
+        if self.robot is None:
+            return RobotSetup(None, self.finger_opening)
+        from ..robot_card import load_card
+
+        return dataclasses.replace(load_card(self.robot).setup(self.finger_opening), card=self.robot)
 
 
 def shard_path(out: Path, index: int) -> Path:
@@ -94,7 +96,7 @@ def _usable_scene(config: GenConfig, family: str, name: str, rng: np.random.Gene
     zero = (0.0,) * robot.dof
     for _ in range(SCENE_TRIES):
         obstacles, targets = family_scene(family, rng)
-        scene = Scene(name, tuple(obstacles), zero, JointGoal(zero), config.robot)
+        scene = Scene(name, tuple(obstacles), zero, JointGoal(zero), config.robot_setup)
         checker = ExactChecker(scene, robot)
         solved = solve_targets(targets, checker, rng, count=config.problems_per_scene + 1)
         tasks, regions = [q for q, _ in solved], [t.region for _, t in solved]
@@ -118,7 +120,7 @@ def _scene_problems(config: GenConfig, scene_index: int, stats: Counter, fit_err
 
     rng = np.random.default_rng([config.seed, scene_index])
     family = config.families[scene_index % len(config.families)]
-    robot = Robot.of(config.robot)
+    robot = Robot.of(config.robot_setup)
     found = _usable_scene(config, family, f"{family}_{scene_index}", rng, robot)
     if found is None:
         stats["scene_without_tasks"] += 1
@@ -172,7 +174,7 @@ def make_shard(config: GenConfig, index: int, out: Path) -> dict:
                 kinds.append(kind)
                 scenes[scene_index] = {k: v for k, v in scene_to_dict(scene).items() if k not in ("start", "goal")}
     stats_out = dict(stats, seconds=time.perf_counter() - t0)
-    dof = len(robot_record(config.robot)["joints"])
+    dof = len(robot_record(config.robot_setup)["joints"])
     path = shard_path(out, index)
     tmp = path.with_suffix(".tmp.npz")
     np.savez(
@@ -201,7 +203,7 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
     except OSError as e:
         raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
     meta = out / "dataset.json"
-    wanted = {"format": FORMAT, "config": dataclasses.asdict(config), "robot": robot_record(config.robot)}
+    wanted = {"format": FORMAT, "config": dataclasses.asdict(config), "robot": robot_record(config.robot_setup)}
     wanted["config"]["families"] = list(config.families)
     if meta.exists():
         try:
