@@ -114,10 +114,9 @@ def _pack(args: argparse.Namespace) -> int:
 
 def _robot_prepare(args: argparse.Namespace) -> int:
     from .robot_card import prepare_robot
-    from .sphere_fit import EXCESS
 
     try:
-        prepare_robot(Path(args.urdf), Path(args.out), excess=None if args.coarse else EXCESS, tool_link=args.tool_link)
+        prepare_robot(Path(args.urdf), Path(args.out), excess=args.excess, tool_link=args.tool_link)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -138,7 +137,11 @@ def _add_robot(commands) -> None:
     prepare.add_argument("--out", required=True, help="the robot's folder, e.g. robots/iiwa")
     prepare.add_argument("--tool-link", default=None, help="the link pose goals refer to (default: the URDF's last)")
     prepare.add_argument(
-        "--coarse", action="store_true", help="obstacle spheres = the coarse self set (fast; default: within 1 cm)"
+        "--excess",
+        type=float,
+        default=None,
+        help="obstacle spheres within this many m of the hulls (0.01: the Panda's 1 cm model; slower to fit and "
+        "to plan with); default: the coarse self set, as the Panda's default model",
     )
     prepare.set_defaults(run=_robot_prepare)
 

@@ -29,7 +29,7 @@ def gpd_viz(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def xarm(tmp_path_factory) -> dict[str, Path]:
-    """The xArm6 prepared (the coarse spheres, fast to fit), a data set and a prior of it, a scene of its data."""
+    """The xArm6 prepared (the default coarse spheres), a data set and a prior of it, a scene of its data."""
     import pybullet_data
 
     from gpd_viz.diffusion.train import TrainConfig, train
@@ -37,7 +37,7 @@ def xarm(tmp_path_factory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("xarm6")
     urdf = Path(pybullet_data.getDataPath()) / "xarm" / "xarm6_robot.urdf"
     robot = folder / "robots" / "xarm6"
-    result = gpd_viz("robot", "prepare", str(urdf), "--out", str(robot), "--coarse")
+    result = gpd_viz("robot", "prepare", str(urdf), "--out", str(robot))
     assert result.returncode == 0, result.stderr
     assert "self-collision sphere pairs" in result.stdout
     data = folder / "data"
