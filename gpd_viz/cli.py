@@ -190,6 +190,7 @@ def _testset(args: argparse.Namespace) -> int:
         solvable_only=args.solvable_only,
         clock=args.clock,
         seed_base=VALIDATION_SEED_BASE if args.validation else TEST_SEED_BASE,
+        robot=args.robot,
     )
     for family in families:
         print(f"{family}: {solvable.get(family, 0)}/{args.per_family} known solvable")
@@ -385,6 +386,9 @@ def _add_testset(commands) -> None:
         help="a validation set, for tuning and choosing models: seeds apart from every test and training seed",
     )
     test.add_argument("--time-limit", type=float, default=5.0, help="planner seconds for the solvable flag")
+    test.add_argument(
+        "--robot", default=None, help="a prepared robot's folder (python -m gpd_viz robot prepare); default: the Panda"
+    )
     test.add_argument(
         "--planner", default="rrt-connect", help="OMPL planner for the solvable flag: rrt-connect, bit-star, rrt-star"
     )

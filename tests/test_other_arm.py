@@ -90,6 +90,23 @@ def test_a_headless_run_of_its_scene_plans_and_records_its_joints(xarm, tmp_path
     assert any(abs(a - start[0]) < 1e-4 for a in angles), (angles, start[0])
 
 
+def test_its_test_problems_name_the_prepared_robot_relative_to_themselves(xarm, tmp_path):
+    from gpd_viz.robot import scene_robot
+    from gpd_viz.scene import load_scene
+
+    out = tmp_path / "sets"
+    result = gpd_viz(
+        *("testset", "--robot", str(xarm["robot"]), "--out", str(out), "--per-family", "1"),
+        *("--families", "tabletop", "--clock", "cpu", "-q"),
+    )
+    assert result.returncode == 0, result.stderr
+    path = out / "tabletop" / "tabletop_0000.json"
+    card = json.loads(path.read_text())["robot"]["card"]
+    assert not Path(card).is_absolute() and (path.parent / card).resolve() == xarm["robot"].resolve()
+    scene = load_scene(path)
+    assert len(scene.start) == 6 and scene_robot(scene).joint_names == tuple(JOINTS)
+
+
 def test_the_panda_prior_is_refused_for_it(xarm, tmp_path):
     command = [sys.executable, str(ROOT / "app.py"), "--scene", str(xarm["scene"]), "--record", str(tmp_path / "x")]
     result = subprocess.run([*command, "--headless"], cwd=ROOT, capture_output=True, text=True, timeout=600)

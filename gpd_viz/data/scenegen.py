@@ -301,20 +301,26 @@ def tasks_in_two_regions(
 
 
 def make_problem(
-    family: str, seed: int, name: str | None = None, finger_opening: float = 0.04, max_tries: int = 20
+    family: str,
+    seed: int,
+    name: str | None = None,
+    finger_opening: float = 0.04,
+    max_tries: int = 20,
+    robot: RobotSetup | None = None,
 ) -> Scene:
-    """One scene of ``family`` with a valid start and goal, deterministic in ``seed``.
+    """One scene of ``family`` with a valid start and goal, deterministic in ``seed``, for ``robot`` (default:
+    the Panda at ``finger_opening``).
 
     Hard families' problems are task-to-task between two regions (:func:`tasks_in_two_regions`).
     """
     rng = np.random.default_rng(seed)
-    robot = Robot(finger_opening=finger_opening)
+    setup = robot or RobotSetup(None, finger_opening)
+    arm = Robot.of(setup)
+    ready = arm.ready
     for _ in range(max_tries):
         obstacles, targets = family_scene(family, rng)
-        scene = Scene(
-            name or f"{family}_{seed}", tuple(obstacles), READY, JointGoal(READY), RobotSetup(None, finger_opening)
-        )
-        with ExactChecker(scene, robot) as checker:
+        scene = Scene(name or f"{family}_{seed}", tuple(obstacles), ready, JointGoal(ready), setup)
+        with ExactChecker(scene, arm) as checker:
             if family in HARD_FAMILIES:
                 kind, tasks = "task_task", tasks_in_two_regions(targets, checker, rng)
             else:
@@ -322,7 +328,8 @@ def make_problem(
                 tasks = task_configs(targets, checker, rng, 2 if kind == "task_task" else 1)
             if len(tasks) < (2 if kind == "task_task" else 1):
                 continue
-            home = next((q for q in (neutral(rng) for _ in range(10)) if checker.config_problem(q) is None), None)
+            homes = (neutral(rng, ready) for _ in range(10))
+            home = next((q for q in homes if checker.config_problem(q) is None), None)
             if home is None and kind != "task_task":
                 continue
             start, goal = endpoints(kind, tasks[0], tasks[-1], home)

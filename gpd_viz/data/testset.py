@@ -12,7 +12,9 @@ without touching any benchmark set, from ``VALIDATION_SEED_BASE``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 from pathlib import Path
 
 from tqdm import tqdm
@@ -20,7 +22,7 @@ from tqdm import tqdm
 from ..clock import Clock
 from ..collision import ExactChecker
 from ..ompl_planner import PLANNERS, plan
-from ..scene import Scene, save_scene
+from ..scene import RobotSetup, Scene, save_scene
 from .scenegen import ALL_FAMILIES, FAMILIES, make_problem
 
 TEST_SEED_BASE = 10_000_000
@@ -34,12 +36,20 @@ def problem_seed(family: str, k: int, attempt: int = 0, base: int = TEST_SEED_BA
 
 
 def _attempt(
-    family: str, k: int, attempt: int, time_limit: float, planner: str, solvable_only: bool, clock: Clock, base: int
+    family: str,
+    k: int,
+    attempt: int,
+    time_limit: float,
+    planner: str,
+    solvable_only: bool,
+    clock: Clock,
+    base: int,
+    robot: RobotSetup | None,
 ) -> Scene | None:
     """One problem with its solvable flag; None when this seed gives no valid start and goal."""
     seed = problem_seed(family, k, attempt, base)
     try:
-        scene = make_problem(family, seed, name=f"{family}_{k:04d}")
+        scene = make_problem(family, seed, name=f"{family}_{k:04d}", robot=robot)
     except RuntimeError:
         if not solvable_only:
             raise
@@ -71,10 +81,12 @@ def make_test_set(
     solvable_only: bool = False,
     clock: Clock | str = Clock.WALL,
     seed_base: int = TEST_SEED_BASE,
+    robot: str | Path | None = None,
 ) -> dict[str, int]:
     """Write ``out/<family>/<family>_NNNN.json``; skips files already there (so a rerun resumes).
     ``time_limit`` counts seconds of ``clock`` (:mod:`gpd_viz.clock`); ``seed_base`` is
-    ``VALIDATION_SEED_BASE`` for a validation set.
+    ``VALIDATION_SEED_BASE`` for a validation set; ``robot`` a prepared robot's folder (default: the Panda),
+    which the scene files name relative to themselves.
 
     Returns the known-solvable count per family.
     """
@@ -85,6 +97,11 @@ def make_test_set(
     torch.set_num_threads(1)
     clock = Clock.parse(clock, "clock")
     out = Path(out)
+    setup = None
+    if robot is not None:
+        from ..robot_card import load_card
+
+        setup = dataclasses.replace(load_card(robot).setup(), card=str(robot))
     solvable: dict[str, int] = {}
     rejected = 0
     jobs = [(f, k) for k in range(per_family) for f in families]  # round-robin: a stopped run has some of each
@@ -94,7 +111,7 @@ def make_test_set(
         path.parent.mkdir(parents=True, exist_ok=True)
         if not path.exists():
             for attempt in range(MAX_ATTEMPTS if solvable_only else 1):
-                scene = _attempt(family, k, attempt, time_limit, planner, solvable_only, clock, seed_base)
+                scene = _attempt(family, k, attempt, time_limit, planner, solvable_only, clock, seed_base, setup)
                 if scene is not None and (scene.meta["solvable"] or not solvable_only):
                     break
                 rejected += 1
@@ -102,6 +119,9 @@ def make_test_set(
             else:
                 bar.write(f"warning: {path}: no problem proven solvable in {MAX_ATTEMPTS} attempts; left out")
                 continue
+            if setup is not None:  # the card as the file's own folder reaches it
+                card = os.path.relpath(Path(robot).resolve(), path.parent.resolve())
+                scene = dataclasses.replace(scene, robot=dataclasses.replace(scene.robot, card=card))
             tmp = path.with_suffix(".tmp")  # a file is there whole or not at all, for resuming
             save_scene(scene, tmp)
             tmp.replace(path)
