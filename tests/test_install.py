@@ -81,6 +81,7 @@ def test_the_wheel_holds_the_package_and_its_data_and_finds_them_installed_elsew
     assert modules - shipped == set(), "modules left out of the wheel: list their package in pyproject.toml"
     data = {f"gpd_viz/checkpoints/{p.name}" for p in (source / "checkpoints").iterdir() if p.suffix in (".pt", ".md")}
     data |= {f"gpd_viz/scenes/{p.name}" for p in (source / "scenes").glob("*.json")}
+    data |= {f"gpd_viz/robots/{p.relative_to(source / 'robots').as_posix()}" for p in (source / "robots").glob("*/*")}
     assert "gpd_viz/checkpoints/gpd_panda.pt" in data and data - shipped == set()
     assert not [n for n in shipped if n.startswith("gpd_viz/scenes/") and n.count("/") > 2]  # no benchmark sets
 
@@ -94,3 +95,11 @@ def test_the_wheel_holds_the_package_and_its_data_and_finds_them_installed_elsew
     module, checkpoints, dresser = map(Path, found.stdout.split())
     assert module == site / "gpd_viz" / "bundled.py" and (checkpoints / "gpd_panda.pt").is_file()
     assert dresser == site / "gpd_viz" / "scenes" / "dresser.json" and dresser.is_file()
+    # A bundled scene of another robot finds that robot's card beside the scenes, installed.
+    spheres = "from gpd_viz.bundled import find_scene; from gpd_viz.scene import load_scene; "
+    spheres += "print(load_scene(find_scene('iiwa_dresser')).robot.spheres)"
+    found = subprocess.run(
+        [sys.executable, "-c", spheres], cwd=elsewhere, env=_env(PYTHONPATH=str(site)), capture_output=True, text=True
+    )
+    assert found.returncode == 0, found.stderr
+    assert Path(found.stdout.strip()).resolve() == (site / "gpd_viz" / "robots" / "iiwa" / "spheres.json").resolve()
