@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -16,7 +17,7 @@ from ..diffusion.sampler import Step, guided_steps
 from ..diffusion.schedule import respaced
 from .base import Options, Plan, Planner
 from .context import Context
-from .models import load_model
+from .models import CHECKPOINTS, Model, load_model
 from .stitch import STITCH_LAST_STEPS, selection_cost, stitch, stitch_candidates
 
 
@@ -52,6 +53,23 @@ def best_final_sample(context: Context, final: Step) -> np.ndarray:
     return q[int(selection_cost(context, q).argmin())].double().cpu().numpy()
 
 
+def _check_robot(model: Model, context: Context) -> None:
+    """ValueError if ``model`` is a prior for other joints than the scene's robot, saying which prior to give."""
+    joints = tuple(model.card["robot"]["joints"])
+    if joints == context.robot.joint_names:
+        return
+    card = context.scene.robot.card
+    shipped = CHECKPOINTS / f"{model.path.stem.split('_')[0]}_{Path(card).name}.pt" if card else None
+    if shipped is not None and shipped.exists():
+        fix = f"give --checkpoint {shipped} (its shipped prior)"
+    else:
+        fix = "train one on this robot's data (python -m gpd_viz train DATA --out FILE) and give it with --checkpoint"
+    raise ValueError(
+        f"{model.path}: a prior for {model.card['robot']['urdf']} (joints {', '.join(joints)}), but the scene's "
+        f"robot {context.robot.urdf.name} has joints {', '.join(context.robot.joint_names)}; {fix}"
+    )
+
+
 def diffusion_steps(
     planner: Planner, context: Context, options: Options = Options(), guides: tuple[Guide, ...] | None = None
 ) -> Iterator[Step]:
@@ -59,13 +77,7 @@ def diffusion_steps(
     if not isinstance(planner, DiffusionPlanner):
         raise ValueError(f"planner {planner.name!r} is not a diffusion planner")
     model = load_model(planner.space, options)
-    joints = tuple(model.card["robot"]["joints"])
-    if joints != context.robot.joint_names:
-        raise ValueError(
-            f"{model.path}: a prior for {model.card['robot']['urdf']} (joints {', '.join(joints)}), but the scene's "
-            f"robot {context.robot.urdf.name} has joints {', '.join(context.robot.joint_names)}; train one on this "
-            "robot's data (python -m gpd_viz train DATA --out FILE) and give it with --checkpoint"
-        )
+    _check_robot(model, context)
     guides = guides if guides is not None else PRESETS[planner.preset]
     guides = tuple(dataclasses.replace(g, scale=g.scale * options.scale) for g in guides)
     generator = torch.Generator(device=options.device).manual_seed(options.seed)
