@@ -81,7 +81,8 @@ def test_app_command_names_a_scene_it_cannot_find_and_lists_the_bundled_ones(tmp
     code, out, err = app("--scene", "dreser", "--headless", "--record", str(tmp_path / "out.rrd"), cwd=tmp_path)
     assert code == 2 and out == ""
     assert err.splitlines() == [
-        "gpd_viz: error: dreser: no such file, nor a bundled scene; bundled: cubby, cubby_holding, dresser, iiwa_dresser, tabletop"
+        "gpd_viz: error: dreser: no such file, nor a bundled scene; "
+        "bundled: cubby, cubby_holding, dresser, iiwa_dresser, tabletop"
     ]
     assert not (tmp_path / "out.rrd").exists()
 
