@@ -1,7 +1,8 @@
-"""The Franka Panda: URDF, joint limits, batched forward kinematics, collision spheres (IK: :mod:`gpd_viz.ik`).
+"""A serial arm (the Franka Panda by default): URDF, joint limits, batched forward kinematics, collision
+spheres (IK: :mod:`gpd_viz.ik`); :func:`scene_robot` builds a scene's robot and checks the scene against it.
 
-The kinematic tree is read with pytorch-kinematics from ``franka_panda/panda.urdf``
-of ``pybullet_data`` (the same file pybullet and viser load), and becomes a
+The kinematic tree is read with pytorch-kinematics from the URDF (by default ``franka_panda/panda.urdf``
+of ``pybullet_data``, the same file pybullet and viser load), and becomes a
 :class:`~gpd_viz.kernel.KernelRobot`: the description that the compiled kernel reads
 and that this class takes its own constants from. Forward kinematics is then
 evaluated by a fused loop over the tree's frames (13 for the Panda) on ``(..., D)`` joint batches:
