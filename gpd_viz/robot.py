@@ -298,6 +298,7 @@ class Robot:
         attached: tuple[Attached, ...] = (),
         spheres: str | Path | None = None,
         tool_link: str | None = None,
+        ready: tuple[float, ...] | None = None,
     ):
         self.urdf = Path(urdf) if urdf is not None else panda_urdf_path()
         self.spheres_file = Path(spheres or os.environ.get(SPHERES_ENV) or SPHERES_FILE)
@@ -306,6 +307,9 @@ class Robot:
         frames, chain = _read_tree(str(self.urdf))
         self.chain = _with_tool(frames, chain, str(self.urdf), tool_link)
         self._tool_override = tool_link
+        if ready is not None and len(ready) != self.chain.dof:
+            raise ValueError(f"ready: {len(ready)} values for {self.chain.dof} joints")
+        self._ready = None if ready is None else tuple(float(v) for v in ready)
         # A held object with no link named is held by the tool.
         self.attached = tuple(a if a.link is not None else replace(a, link=self.tool_link) for a in attached)
         self._frames = frames
@@ -415,13 +419,19 @@ class Robot:
             attached=setup.attached,
             spheres=setup.spheres,
             tool_link=setup.tool_link,
+            ready=setup.ready,
         )
 
     @property
     def setup(self) -> RobotSetup:
         """What :meth:`of` builds this robot from (on another device or dtype: ``Robot.of(robot.setup, ...)``)."""
         return RobotSetup(
-            str(self.urdf), self.finger_opening, self.attached, str(self.spheres_file), self._tool_override
+            str(self.urdf),
+            self.finger_opening,
+            self.attached,
+            str(self.spheres_file),
+            self._tool_override,
+            ready=self._ready,
         )
 
     @property
@@ -430,8 +440,10 @@ class Robot:
 
     @property
     def ready(self) -> tuple[float, ...]:
-        """A neutral pose to seed IK and data from: the Panda's :data:`READY`; for another arm, the middle of
-        each joint's range."""
+        """A neutral pose to seed IK and data from: the one given (a prepared robot's card), else the Panda's
+        :data:`READY`, else the middle of each joint's range."""
+        if self._ready is not None:
+            return self._ready
         if self.joint_names == ARM_JOINTS:
             return READY
         return tuple(float(lo + hi) / 2 for lo, hi in self.chain.limits)
@@ -539,14 +551,21 @@ class Robot:
         """
         t = self.link_transforms(q)
         pose = t[..., self.link_index(link or self.tool_link), :, :]
-        cols = []
-        for f_index, f in enumerate(self._frames):
-            if f.arm_index < 0:
-                continue
-            z = t[..., f_index, :3, :3] @ torch.tensor(f.axis, dtype=self.dtype, device=self.device)
-            p = t[..., f_index, :3, 3]
-            cols.append(torch.cat([torch.linalg.cross(z, pose[..., :3, 3] - p, dim=-1), z], dim=-1))
-        return pose, torch.stack(cols, dim=-1)
+        points, axes = self._joint_axes(t)
+        linear = torch.linalg.cross(axes, pose[..., None, :3, 3] - points, dim=-1)  # (..., D, 3)
+        return pose, torch.cat([linear, axes], dim=-1).transpose(-1, -2)
+
+    def joint_axes(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(..., D) -> (points (..., D, 3), unit axes (..., D, 3)): each arm joint's axis in the world."""
+        return self._joint_axes(self.link_transforms(q))
+
+    def _joint_axes(self, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        index = sorted(
+            (k for k, f in enumerate(self._frames) if f.arm_index >= 0), key=lambda k: self._frames[k].arm_index
+        )
+        local = torch.tensor([self._frames[k].axis for k in index], dtype=self.dtype, device=self.device)
+        frames = t[..., index, :, :]
+        return frames[..., :3, 3], (frames[..., :3, :3] @ local[..., None])[..., 0]
 
 
 def scene_robot(scene: Scene, *, device: torch.device | str | None = None, dtype: torch.dtype = torch.float32) -> Robot:

@@ -62,7 +62,9 @@ class RobotCard:
 
     def setup(self, finger_opening: float = 0.0, attached: tuple[Attached, ...] = ()) -> RobotSetup:
         """The scene's robot fields for this robot."""
-        return RobotSetup(str(self.urdf), finger_opening, attached, str(self.spheres), self.tool_link)
+        return RobotSetup(
+            str(self.urdf), finger_opening, attached, str(self.spheres), self.tool_link, str(self.folder), self.ready
+        )
 
 
 def prepare_robot(

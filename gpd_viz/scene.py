@@ -79,7 +79,8 @@ class RobotSetup:
     attached: tuple[Attached, ...] = ()  # objects in the hand: part of the robot for costs and verdicts
     spheres: str | None = None  # the collision-sphere file; None: the Panda's shipped one
     tool_link: str | None = None  # None: the URDF's, the link the last joint carries (the Panda's hand)
-    card: str | None = None  # the prepared robot folder that gave urdf, spheres and tool_link, if one did
+    card: str | None = None  # the prepared robot folder that gave urdf, spheres, tool_link and ready, if one did
+    ready: Joints | None = None  # the card's neutral pose; None: the Panda's READY, else mid-limits
 
 
 @dataclass(frozen=True)
@@ -287,6 +288,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
         raise r.fail("robot.card", "a prepared robot names its URDF and spheres itself: give card, or urdf and spheres")
     urdf, spheres = (_robot_file(r, robot_obj.get(key), f"robot.{key}", source) for key in ("urdf", "spheres"))
     tool_link = r.optional_string(robot_obj.get("tool_link"), "robot.tool_link")
+    ready = None
     if card is not None:
         from .robot_card import load_card
 
@@ -295,6 +297,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
         except (OSError, ValueError) as e:
             raise r.fail("robot.card", str(e)) from None
         urdf, spheres, tool_link = str(prepared.urdf), str(prepared.spheres), tool_link or prepared.tool_link
+        ready = prepared.ready
     dof = ARM_DOF if urdf is None else None  # another robot's joint count is its URDF's
     opening = r.number(robot_obj.get("finger_opening", DEFAULT_FINGER_OPENING), "robot.finger_opening")
     if not 0.0 <= opening <= 0.1:
@@ -322,7 +325,7 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
         obstacles=obstacles,
         start=_joints(r, r.get(data, "start", ""), "start", dof),
         goal=_goal(r, r.get(data, "goal", ""), "goal", dof),
-        robot=RobotSetup(urdf, opening, attached, spheres, tool_link, card),
+        robot=RobotSetup(urdf, opening, attached, spheres, tool_link, card, ready),
         source=source,
         meta=meta,
     )

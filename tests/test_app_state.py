@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import viser
 
@@ -12,7 +14,7 @@ from gpd_viz.planners import Context, Options
 from gpd_viz.scene import load_scene
 from gpd_viz.stitching import Segment, StitchResult
 from gpd_viz.viz import run_panel
-from gpd_viz.viz.app import App
+from gpd_viz.viz.app import App, scene_choices
 from gpd_viz.viz.history import RunHistory
 from gpd_viz.viz.scene_view import SceneView, prepare
 from utils import free_port, shown_joints, wait_until, xarm6_scene
@@ -77,3 +79,18 @@ def test_a_scene_of_another_robot_is_refused_and_the_one_on_show_stays(tmp_path)
         assert "robot.urdf: its robot xarm6_robot.urdf is not the one on show (panda.urdf)" in app.status
     finally:
         server.stop()
+
+
+def test_the_scene_dropdown_lists_the_scenes_for_the_robot_on_show(tmp_path):
+    """Started on the iiwa's scene, the dropdown leaves out the Panda's (which it would refuse); a file that does
+    not read stays listed, so that picking it says what is wrong."""
+    (tmp_path / "broken.json").write_text("{")
+    for name in ("dresser.json", "iiwa_dresser.json"):
+        data = json.loads((SCENES / name).read_text())
+        if "card" in data["robot"]:  # named from the scenes folder
+            data["robot"]["card"] = str((SCENES / data["robot"]["card"]).resolve())
+        (tmp_path / name).write_text(json.dumps(data))
+    iiwa, label = scene_choices(tmp_path, tmp_path / "iiwa_dresser.json")
+    assert (sorted(iiwa), label) == (["broken.json", "iiwa_dresser.json"], "iiwa_dresser.json")
+    panda, label = scene_choices(tmp_path, tmp_path / "dresser.json")
+    assert (sorted(panda), label) == (["broken.json", "dresser.json"], "dresser.json")

@@ -12,6 +12,7 @@ from gpd_viz import cli
 from gpd_viz.bench import Record, format_tables, run_problem, summary_rows
 from gpd_viz.costs import PRESETS, Preset
 from gpd_viz.diffusion.checkpoint import load_checkpoint, save_checkpoint
+from gpd_viz.diffusion.denoiser import Space
 from gpd_viz.evaluation import jerk, judge, path_length
 from gpd_viz.importers import Problem, load_problems
 from gpd_viz.planners import (
@@ -156,6 +157,24 @@ def test_a_prior_for_another_robot_is_refused_by_name(tmp_path, tabletop):
     (record,) = _records(problem, ["gpd"], options)
     assert "iiwa.pt: a prior for kuka_iiwa/model.urdf (joints lbr_iiwa_joint_1" in record.failure
     assert "but the scene's robot panda.urdf has joints panda_joint1" in record.failure
+
+
+def test_the_default_prior_follows_a_prepared_robot(tmp_path):
+    from gpd_viz.planners.models import CHECKPOINTS, DEFAULT_CHECKPOINTS, checkpoint_for
+
+    iiwa = load_scene(SCENES / "iiwa_dresser.json")
+    assert checkpoint_for(Space.POLYNOMIAL, robot=iiwa.robot) == CHECKPOINTS / "gpd_iiwa.pt"
+    assert checkpoint_for(Space.WAYPOINT, robot=iiwa.robot) == DEFAULT_CHECKPOINTS[Space.WAYPOINT]  # none shipped
+    assert (
+        checkpoint_for(Space.POLYNOMIAL, robot=load_scene(SCENES / "dresser.json").robot)
+        == (DEFAULT_CHECKPOINTS[Space.POLYNOMIAL])
+    )
+    panda = tmp_path / "panda_prior.pt"
+    panda.write_bytes((CHECKPOINTS / "gpd_panda.pt").read_bytes())
+    given = dataclasses.replace(FAST, checkpoints={Space.POLYNOMIAL: panda})
+    assert checkpoint_for(Space.POLYNOMIAL, given, iiwa.robot) == panda  # a given prior is used as given
+    (record,) = _records(Problem("iiwa", "iiwa_dresser", iiwa), ["gpd"], given)
+    assert f"leave out --checkpoint for its shipped prior, {CHECKPOINTS / 'gpd_iiwa.pt'}" in record.failure
 
 
 def test_summary_counts_success_and_times():

@@ -58,10 +58,28 @@ def test_recording_verifies_and_has_the_documented_entities(recording):
         "/stitch/events",
     ):
         assert entity in steps, f"{entity} missing; have {sorted(steps)}"
-    # The robot's meshes came through Rerun's URDF loader (the package:// paths resolved).
-    assert any(e.startswith("/world/robot/") and "visual_geometries" in e for e in steps), sorted(steps)
+    assert robot_meshes(recording)  # through Rerun's URDF loader, the package:// paths resolved
     for entity in ("/world/diffusion/trajectories", "/costs/swept-3cm/min"):
         assert steps[entity] == set(range(T + 1)), f"{entity}: {sorted(steps[entity])}"
+
+
+def robot_meshes(path: Path) -> list[str]:
+    """The robot's visual geometries that hold a mesh (an Asset3D blob): none when the loader found no files."""
+    found = components(path)
+    return [e for e, v in found.items() if "/visual_geometries/" in e and v.get("Asset3D:blob")]
+
+
+@pytest.mark.slow
+def test_the_iiwas_meshes_are_found_from_the_recordings_urdf_copy(tmp_path):
+    """The iiwa's URDF names its meshes relative to itself (meshes/link_0.obj): the copy the recorder gives
+    Rerun's loader names them in full, or the recording had no robot."""
+    out = tmp_path / "iiwa.rrd"
+    result = app(
+        "--scene", str(ROOT / "scenes" / "iiwa_dresser.json"), "--record", str(out), "--headless", "--samples", "2"
+    )
+    assert f"wrote {out}" in result.stdout, result.stderr
+    meshes = robot_meshes(out)
+    assert {f"lbr_iiwa_link_{k}" for k in range(8)} <= {e.split("/")[-2] for e in meshes}, meshes
 
 
 def by_step(path: Path, entity: str, component: str) -> dict[int, list]:

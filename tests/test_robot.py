@@ -326,7 +326,7 @@ def hand_made_card(folder: Path) -> Path:
         "joints": list(chain.joints),
         "tool_link": chain.tool_link,
         "fingers": [],
-        "ready": [0.0] * chain.dof,
+        "ready": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
     }
     (folder / CARD).write_text(json.dumps(card))
     return folder
@@ -343,7 +343,8 @@ def test_a_scene_takes_a_prepared_robot_by_its_folder(tmp_path):
     (tmp_path / "scene.json").write_text(json.dumps(scene))
     loaded = load_scene(tmp_path / "scene.json")  # the card named relative to the scene's folder
     assert (loaded.robot.urdf, loaded.robot.spheres) == (str(card.urdf), str(card.spheres))
-    assert scene_robot(loaded).dof == 6
+    robot = scene_robot(loaded)
+    assert robot.dof == 6 and robot.ready == card.ready == (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)  # the card's, not mid-limits
     assert scene_from_dict(scene_to_dict(loaded), source=loaded.source) == loaded
     assert robot_record(loaded.robot) == {"urdf": "pybullet_data:" + XARM6, "joints": list(card.joints)}
 

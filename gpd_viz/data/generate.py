@@ -76,7 +76,7 @@ class GenConfig:
             return RobotSetup(None, self.finger_opening)
         from ..robot_card import load_card
 
-        return dataclasses.replace(load_card(self.robot).setup(self.finger_opening), card=self.robot)
+        return load_card(self.robot).setup(self.finger_opening)
 
 
 def shard_path(out: Path, index: int) -> Path:
@@ -92,10 +92,11 @@ def _usable_scene(config: GenConfig, family: str, name: str, rng: np.random.Gene
     from ..collision import ExactChecker
     from ..scene import JointGoal, Scene
     from .scenegen import HARD_FAMILIES, family_scene, neutral, solve_targets
+    from .workspace import setup_workspace
 
     zero = (0.0,) * robot.dof
     for _ in range(SCENE_TRIES):
-        obstacles, targets = family_scene(family, rng)
+        obstacles, targets = family_scene(family, rng, setup_workspace(robot.setup))
         scene = Scene(name, tuple(obstacles), zero, JointGoal(zero), config.robot_setup)
         checker = ExactChecker(scene, robot)
         solved = solve_targets(targets, checker, rng, count=config.problems_per_scene + 1)

@@ -1,6 +1,7 @@
 """MπNets-style procedural scenes: tabletop, cubby (and its merged variant), dresser.
 
-All in the robot base frame (the Panda's base at the origin, z up). Each family
+All in the robot base frame (the Panda's base at the origin, z up), drawn for the Panda and carried
+over to another arm's shoulder, reach and grasp depth by :mod:`.workspace`. Each family
 returns obstacles and candidate end-effector targets (hand poses, gripper
 pointing into the work); :func:`make_problem` turns targets into a start and a
 goal with collision-free IK, or uses "neutral" configurations near the ready pose,
@@ -26,6 +27,7 @@ from ..robot import READY, Robot
 from ..scene import Cylinder, JointGoal, Obstacle, RobotSetup, Scene
 from .placing import GRASP_DEPTH, Target, box, down, quat, rz
 from .wide_families import WIDE_FAMILIES, WIDE_SCENES
+from .workspace import Workspace, carry_over, setup_workspace
 
 FAMILIES = ("tabletop", "cubby", "merged_cubby", "dresser")
 HARD_FAMILIES = ("tabletop_hard", "cubby_hard", "merged_cubby_hard", "dresser_hard")
@@ -216,17 +218,23 @@ def dresser(rng: np.random.Generator, hard: bool = False) -> tuple[list[Obstacle
     return obstacles, targets
 
 
-def family_scene(family: str, rng: np.random.Generator) -> tuple[list[Obstacle], list[Target]]:
+def family_scene(
+    family: str, rng: np.random.Generator, workspace: Workspace | None = None
+) -> tuple[list[Obstacle], list[Target]]:
+    """Obstacles and hand targets of one scene of ``family``, carried over to ``workspace`` (default: the
+    Panda's, where the families are drawn; :mod:`.workspace`)."""
     base, hard = family.removesuffix("_hard"), family.endswith("_hard")
     if family not in ALL_FAMILIES:
         raise ValueError(f"unknown scene family {family!r}; expected one of {', '.join(ALL_FAMILIES)}")
     if family in WIDE_SCENES:
-        return WIDE_SCENES[family](rng)
-    if base == "tabletop":
-        return tabletop(rng, hard)
-    if base in ("cubby", "merged_cubby"):
-        return cubby(rng, merged=base == "merged_cubby", hard=hard)
-    return dresser(rng, hard)
+        drawn = WIDE_SCENES[family](rng)
+    elif base == "tabletop":
+        drawn = tabletop(rng, hard)
+    elif base in ("cubby", "merged_cubby"):
+        drawn = cubby(rng, merged=base == "merged_cubby", hard=hard)
+    else:
+        drawn = dresser(rng, hard)
+    return drawn if workspace is None else carry_over(*drawn, workspace)
 
 
 # ----------------------------------------------------------------------------- problems
@@ -318,7 +326,7 @@ def make_problem(
     arm = Robot.of(setup)
     ready = arm.ready
     for _ in range(max_tries):
-        obstacles, targets = family_scene(family, rng)
+        obstacles, targets = family_scene(family, rng, setup_workspace(setup))
         scene = Scene(name or f"{family}_{seed}", tuple(obstacles), ready, JointGoal(ready), setup)
         with ExactChecker(scene, arm) as checker:
             if family in HARD_FAMILIES:

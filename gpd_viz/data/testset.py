@@ -101,7 +101,7 @@ def make_test_set(
     if robot is not None:
         from ..robot_card import load_card
 
-        setup = dataclasses.replace(load_card(robot).setup(), card=str(robot))
+        setup = load_card(robot).setup()
     solvable: dict[str, int] = {}
     rejected = 0
     jobs = [(f, k) for k in range(per_family) for f in families]  # round-robin: a stopped run has some of each

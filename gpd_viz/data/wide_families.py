@@ -17,6 +17,7 @@ import numpy as np
 from ..scene import Cylinder, Obstacle
 from .placing import GRASP_DEPTH, Target, box, down, ry, rz, side
 
+# Families are drawn for the Panda; .workspace carries them over to another arm.
 SHOULDER = np.array([0.0, 0.0, 0.333])  # the Panda's second joint: reach is measured from here
 REACH = 0.85  # m from the shoulder to the hand frame, a little short of the arm's full stretch
 

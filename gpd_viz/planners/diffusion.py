@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -17,7 +16,7 @@ from ..diffusion.sampler import Step, guided_steps
 from ..diffusion.schedule import respaced
 from .base import Options, Plan, Planner
 from .context import Context
-from .models import CHECKPOINTS, Model, load_model
+from .models import DEFAULT_CHECKPOINTS, Model, checkpoint_for, load_model
 from .stitch import STITCH_LAST_STEPS, selection_cost, stitch, stitch_candidates
 
 
@@ -58,10 +57,9 @@ def _check_robot(model: Model, context: Context) -> None:
     joints = tuple(model.card["robot"]["joints"])
     if joints == context.robot.joint_names:
         return
-    card = context.scene.robot.card
-    shipped = CHECKPOINTS / f"{model.path.stem.split('_')[0]}_{Path(card).name}.pt" if card else None
-    if shipped is not None and shipped.exists():
-        fix = f"give --checkpoint {shipped} (its shipped prior)"
+    shipped = checkpoint_for(model.net.config.space, robot=context.scene.robot)
+    if shipped != DEFAULT_CHECKPOINTS[model.net.config.space]:
+        fix = f"leave out --checkpoint for its shipped prior, {shipped}"
     else:
         fix = "train one on this robot's data (python -m gpd_viz train DATA --out FILE) and give it with --checkpoint"
     raise ValueError(
@@ -76,7 +74,7 @@ def diffusion_steps(
     """The step stream of a diffusion planner (T + 1 :class:`Step` records); the app and recorder consume it."""
     if not isinstance(planner, DiffusionPlanner):
         raise ValueError(f"planner {planner.name!r} is not a diffusion planner")
-    model = load_model(planner.space, options)
+    model = load_model(planner.space, options, context.scene.robot)
     _check_robot(model, context)
     guides = guides if guides is not None else PRESETS[planner.preset]
     guides = tuple(dataclasses.replace(g, scale=g.scale * options.scale) for g in guides)

@@ -15,6 +15,7 @@ from ..diffusion.checkpoint import load_checkpoint
 from ..diffusion.dataset import Normalisation
 from ..diffusion.denoiser import Space, TemporalUNet
 from ..diffusion.schedule import Schedule, cosine_schedule
+from ..scene import RobotSetup
 from .base import Options
 
 CHECKPOINTS = checkpoints_dir()
@@ -47,10 +48,22 @@ def _load_model(path: str, device: str) -> Model:
     )
 
 
-def load_model(space: Space | str, options: Options = Options()) -> Model:
-    """The checkpoint for ``space`` ("polynomial" or "waypoint"), loaded once per path and device."""
-    space = Space.parse(space, "space")
+def checkpoint_for(space: Space, options: Options = Options(), robot: RobotSetup | None = None) -> Path:
+    """The checkpoint that ``options`` give for ``space``. The default follows a prepared robot: for the robot
+    of card folder ``robots/NAME``, the shipped ``gpd_NAME.pt`` (``waypoint_NAME.pt``) when there is one."""
     path = Path((options.checkpoints or {}).get(space, DEFAULT_CHECKPOINTS[space]))
+    if path == DEFAULT_CHECKPOINTS[space] and robot is not None and robot.card is not None:
+        own = path.with_name(f"{path.stem.split('_')[0]}_{Path(robot.card).name}.pt")
+        if own.exists():
+            return own
+    return path
+
+
+def load_model(space: Space | str, options: Options = Options(), robot: RobotSetup | None = None) -> Model:
+    """The checkpoint for ``space`` ("polynomial" or "waypoint") and ``robot`` (:func:`checkpoint_for`), loaded
+    once per path and device."""
+    space = Space.parse(space, "space")
+    path = checkpoint_for(space, options, robot)
     if not path.exists():
         command = f"python -m gpd_viz train data/train --out {path}"
         command += " --space waypoint" if space == Space.WAYPOINT else ""

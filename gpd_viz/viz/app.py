@@ -30,7 +30,8 @@ from ..costs import warm_up
 from ..exit_codes import EXIT_USAGE
 from ..importers import Selection, open_problem, problem_labels
 from ..planners import APP_PLANNERS, Options, load_model
-from ..scene import JointGoal, Scene, SceneError, load_scene
+from ..robot import panda_urdf_path
+from ..scene import JointGoal, RobotSetup, Scene, SceneError, load_scene
 from .failures import read_failures
 from .failures_panel import FailuresPanel
 from .live import Live
@@ -46,9 +47,23 @@ class StartupError(Exception):
     """A reason the server cannot start, phrased for the user."""
 
 
+def _robot_urdf(path: Path) -> Path | None:
+    """The URDF of the scene in ``path``, resolved; None if the file does not read as a scene."""
+    try:
+        urdf = load_scene(path).robot.urdf
+    except (OSError, ValueError):
+        return None
+    return Path(urdf).resolve() if urdf is not None else panda_urdf_path().resolve()
+
+
 def scene_choices(scenes_dir: Path, first: Path) -> tuple[dict[str, Path], str]:
-    """Dropdown labels to files (``scenes_dir/*.json`` by file name, and ``first``), and ``first``'s label."""
-    choices = {path.name: path for path in sorted(scenes_dir.glob("*.json"))}
+    """Dropdown labels to files (``scenes_dir/*.json`` by file name, and ``first``), and ``first``'s label.
+
+    Scenes for another robot than ``first``'s are left out: the page's robots are built once. Files that do
+    not read stay, so that picking one shows what is wrong with it."""
+    robot = _robot_urdf(first)
+    files = sorted(scenes_dir.glob("*.json"))
+    choices = {p.name: p for p in files if robot is None or _robot_urdf(p) in (robot, None)}
     for label, path in choices.items():
         if path.resolve() == first.resolve():
             return choices, label
@@ -245,10 +260,10 @@ class App:
         )
 
 
-def model_steps(options: Options) -> int:
-    """The polynomial model's T; raises StartupError for a missing or wrong checkpoint."""
+def model_steps(options: Options, robot: RobotSetup | None = None) -> int:
+    """The polynomial model's T (the one for ``robot``); raises StartupError for a missing or wrong checkpoint."""
     try:
-        return load_model("polynomial", options).net.config.T
+        return load_model("polynomial", options, robot).net.config.T
     except (OSError, ValueError, KeyError, RuntimeError) as e:  # torch.load raises any of these for a bad file
         raise StartupError(f"checkpoint: {e}") from None
 
@@ -289,7 +304,7 @@ def main(
         selection = open_problem(scene_path, problem)
         prepared = prepare(selection.problem.scene, options.device, options.seed)
         check_port_free(host, port)
-        steps = model_steps(options)
+        steps = model_steps(options, prepared.scene.robot)
     except (SceneError, StartupError, ValueError) as e:
         return _fail(e)
     if "OMP_NUM_THREADS" not in os.environ:

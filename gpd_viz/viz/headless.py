@@ -58,7 +58,7 @@ def record(
     ``planner``, write ``out`` and/or stream to ``live``; the exit status."""
     try:
         scene = open_problem(scene_path, problem).problem.scene
-        model = load_model(PLANNERS[planner].space, options)
+        model = load_model(PLANNERS[planner].space, options, scene.robot)
         if options.steps is not None:
             respaced(model.schedule, options.steps)  # says so now if --steps exceeds the model's T
         context = Context.build(scene, device=options.device, seed=options.seed)  # the seed bench gives its IK

@@ -95,11 +95,17 @@ def run_name(scene: Scene, planner: str, seed: int) -> str:
 
 
 def resolved_urdf(urdf: Path, folder: Path) -> Path:
-    """A copy of ``urdf`` in ``folder`` whose ``package://`` mesh names are absolute paths."""
+    """A copy of ``urdf`` in ``folder`` whose mesh names are absolute paths: relative names (the iiwa's
+    ``meshes/link_0.obj``) and ``package://`` names, which in pybullet_data are relative to the URDF's own
+    folder, would not be found from the copy."""
     text = urdf.read_text()
     base = urdf.resolve().parent
-    # pybullet_data's package:// names are relative to the URDF's own folder.
-    text = re.sub(r'filename="package://([^"]+)"', lambda m: f'filename="{base / m.group(1)}"', text)
+
+    def absolute(match: re.Match) -> str:
+        name = match.group(1).removeprefix("package://")
+        return match.group(0) if "://" in name or Path(name).is_absolute() else f'filename="{base / name}"'
+
+    text = re.sub(r'filename="([^"]+)"', absolute, text)
     copy = folder / urdf.name
     copy.write_text(text)
     return copy
