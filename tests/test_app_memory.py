@@ -1,9 +1,9 @@
-"""What a run leaves behind once the next one replaces it: nothing.
+"""What a run leaves behind once it is no longer kept: nothing.
 
-The app keeps one run. Before these checks it kept every run until Python's cyclic collector made a
-rare full pass (the worker and its callbacks formed a cycle), and each drawing frame's arrays held the
-transforms of every link of every configuration of its step (a view of them). ``benchmarks/bench_app_memory.py``
-gives the resident memory over 120 runs in a real browser.
+The app keeps the last KEPT_RUNS finished runs, which *Compare with* offers, and no more. Before these checks
+it kept every run until Python's cyclic collector made a rare full pass (the worker and its callbacks formed a
+cycle), and each drawing frame's arrays held the transforms of every link of every configuration of its step
+(a view of them). ``benchmarks/bench_app_memory.py`` gives the resident memory over 120 runs in a real browser.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from gpd_viz.costs import PRESETS
 from gpd_viz.planners import PLANNERS, Context, Options, diffusion_steps
 from gpd_viz.scene import load_scene
 from gpd_viz.viz.app import App
+from gpd_viz.viz.compare import KEPT_RUNS
 from gpd_viz.viz.history import frame_from_step
 from gpd_viz.viz.memory import _malloc_trim, give_back_freed_memory
 from gpd_viz.viz.runner import Worker
@@ -74,8 +75,9 @@ def test_a_finished_worker_lets_go_of_its_callbacks():
     assert kept == []
 
 
-def test_a_replaced_run_is_freed_at_once():
-    """Two runs in the app, no cyclic collection between them: the first run's history and steps are gone."""
+def test_a_run_is_freed_once_it_leaves_the_kept_runs():
+    """The app keeps the last KEPT_RUNS finished runs for *Compare with*; one run later, with no cyclic
+    collection between, the oldest run's history and steps are gone."""
     path = SCENES / "dresser.json"
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
@@ -95,6 +97,9 @@ def test_a_replaced_run_is_freed_at_once():
             tensor = panel.history.steps[-1].q
             probe = weakref.ref(tensor)
             del tensor
+            for _ in range(KEPT_RUNS - 1):
+                run()
+            assert history() is not None  # still offered for comparison
             run()
             assert history() is None and step() is None and probe() is None
         finally:

@@ -10,6 +10,9 @@
   viewer, once its 3D view has settled.
 - ``steps``: ``app_gpd_t8.png``, ``app_gpd7g_t8.png`` and ``app_gpd7g_stitched.png``: gpd and gpd-7g with
   32 samples per guide at t = 8 (and gpd-7g after Stitch), at 1400 x 850.
+- ``compare``: ``app_compare.png``: guidance scale 1 against 2 on the dresser (8 samples), compared at t = 8.
+- ``iiwa``: ``iiwa_app.png`` and ``iiwa_rerun.png``: the app and a recording, as ``app`` and ``rerun``, on
+  ``scenes/iiwa_dresser.json`` with the iiwa's own prior.
 """
 
 from __future__ import annotations
@@ -24,11 +27,12 @@ from pathlib import Path
 
 from PIL import Image
 
-from gpd_viz.viz.browser import SCREENSHOT_VIEWPORT, chromium, open_page, run_once, scrub_to, start_app
+from gpd_viz.viz.browser import SCREENSHOT_VIEWPORT, choose, chromium, open_page, run_once, scrub_to, start_app
 from gpd_viz.viz.rerun_web import VIEWER_ARGS, settled_screenshot, web_viewer
 
 ROOT = Path(__file__).resolve().parents[1]
 DRESSER = ROOT / "scenes" / "dresser.json"
+IIWA_DRESSER = ROOT / "scenes" / "iiwa_dresser.json"
 STEPS_VIEWPORT = {"width": 1400, "height": 850}
 STITCHED = "text=/Stitched:|Nothing to stitch:|Stitching failed:/"
 STITCH_TIMEOUT_MS = 300_000
@@ -46,30 +50,34 @@ def stitch(page) -> None:
     page.wait_for_timeout(4000)  # the stitched path drawn
 
 
-def app_picture(out: Path, logs: Path) -> None:
-    args = ["--scene", str(DRESSER), "--samples", "4"]
+def dismiss_notice(page) -> None:
+    notice = page.get_by_text("Software WebGL rendering detected")
+    if notice.count():  # viser's notice covers part of the scene
+        notice.locator("xpath=../..").get_by_role("button").first.click()
+        time.sleep(3)
+
+
+def app_picture(out: Path, logs: Path, scene: Path = DRESSER, name: str = "app.png") -> None:
+    args = ["--scene", str(scene), "--samples", "4"]
     with start_app(args, logs, ROOT) as (url, _), chromium() as browser:
         page = open_page(browser, url, SCREENSHOT_VIEWPORT)
         run_once(page, 1)
         scrub_to(page, 8)  # a step with guidance at work: the gradient arrows show
         stitch(page)
-        notice = page.get_by_text("Software WebGL rendering detected")
-        if notice.count():  # viser's notice covers part of the scene
-            notice.locator("xpath=../..").get_by_role("button").first.click()
-            time.sleep(3)
-        save_png(page.screenshot(), out / "app.png")
+        dismiss_notice(page)
+        save_png(page.screenshot(), out / name)
 
 
-def rerun_picture(out: Path, logs: Path) -> None:
-    rrd = logs / "dresser.rrd"
-    record = [sys.executable, str(ROOT / "app.py"), "--scene", str(DRESSER), "--record", str(rrd), "--headless"]
+def rerun_picture(out: Path, logs: Path, scene: Path = DRESSER, name: str = "rerun.png") -> None:
+    rrd = logs / "run.rrd"
+    record = [sys.executable, str(ROOT / "app.py"), "--scene", str(scene), "--record", str(rrd), "--headless"]
     result = subprocess.run([*record, "--samples", "8", "--steps", "16"], cwd=ROOT, capture_output=True, text=True)
     if not rrd.exists():
         raise RuntimeError(f"no recording (exit status {result.returncode}): {result.stderr[-2000:]}")
     with chromium(VIEWER_ARGS) as browser, web_viewer(rrd, logs / "rerun.log") as url:
         shot = settled_screenshot(browser, url)
-    Image.fromarray(shot).save(out / "rerun.png", optimize=True)
-    print(f"wrote {out / 'rerun.png'}")
+    Image.fromarray(shot).save(out / name, optimize=True)
+    print(f"wrote {out / name}")
 
 
 def steps_pictures(out: Path, logs: Path) -> None:
@@ -88,7 +96,38 @@ def steps_pictures(out: Path, logs: Path) -> None:
                 save_png(page.screenshot(), out / f"{name}_stitched.png")
 
 
-PICTURES = {"app": app_picture, "rerun": rerun_picture, "steps": steps_pictures}
+def compare_picture(out: Path, logs: Path) -> None:
+    """Guidance scale 1 (run 1) against 2 (run 2) on the dresser, compared at t = 8."""
+    args = ["--scene", str(DRESSER), "--samples", "8"]
+    with start_app(args, logs, ROOT) as (url, _), chromium() as browser:
+        page = open_page(browser, url, STEPS_VIEWPORT)
+        run_once(page, 1)
+        scale = page.locator('[role=slider][aria-valuemax="3"]').first  # the guidance scale, in steps of 0.05
+        scale.focus()
+        for _ in range(20):
+            scale.press("ArrowRight")
+        run_once(page, 2)
+        choose(page, "Compare with", "run 1: gpd, seed 0, 8 samples, scale 1, T 64")
+        page.get_by_text("Run 2 against run 1").wait_for()
+        scrub_to(page, 8)
+        page.get_by_text("Run 2 against run 1").scroll_into_view_if_needed()
+        dismiss_notice(page)
+        page.wait_for_timeout(2000)
+        save_png(page.screenshot(), out / "app_compare.png")
+
+
+def iiwa_pictures(out: Path, logs: Path) -> None:
+    app_picture(out, logs, IIWA_DRESSER, "iiwa_app.png")
+    rerun_picture(out, logs, IIWA_DRESSER, "iiwa_rerun.png")
+
+
+PICTURES = {
+    "app": app_picture,
+    "rerun": rerun_picture,
+    "steps": steps_pictures,
+    "compare": compare_picture,
+    "iiwa": iiwa_pictures,
+}
 
 
 def main() -> None:

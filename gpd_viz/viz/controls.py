@@ -15,6 +15,7 @@ from ..bernstein import HORIZON
 from ..costs import PRESETS, Guide
 from ..planners import PLANNERS, SAMPLER_FLAGS
 from . import APP_PLANNERS
+from .compare import KEPT_RUNS, NONE
 from .focus import ALL, FOCUS_CHOICES
 from .run_view import FOCUS_COLOR, GUIDE_COLOR_NAMES, LEGEND, guide_color
 
@@ -56,6 +57,14 @@ class Controls:
             self._add_step(steps)
         with self._gui.add_folder("Focus"):
             self._add_focus(samples)
+        with self._gui.add_folder("Compare"):
+            self.compare = self._gui.add_dropdown(
+                "Compare with",
+                (NONE,),
+                initial_value=NONE,
+                hint=f"one of the last {KEPT_RUNS} finished runs on this scene, drawn in teal at the same step",
+            )
+            self.compare_text = self._gui.add_markdown("Finish two runs to compare them.")
         with self._gui.add_folder("Stitching"):
             self.event = self._gui.add_slider("Stitch event", 0, 1, 1, 0, disabled=True)
             self.event_text = self._gui.add_markdown("Press **Stitch** after a run.")
@@ -207,6 +216,12 @@ class Controls:
         if series is not None:
             steps, sample, guide_min = series
             self.focus_plot.data = (steps, *np.log10(1 + np.maximum(np.stack([sample, guide_min]), 0)))
+
+    def set_compare_choices(self, labels: tuple[str, ...]) -> None:
+        """The runs *Compare with* offers; the choice stays if its run is still offered."""
+        keep = self.compare.value if self.compare.value in labels else NONE
+        self.compare.options = labels
+        self.compare.value = keep
 
     def set_events(self, count: int) -> None:
         self.event.max = max(count - 1, 1)

@@ -30,6 +30,7 @@ from ..costs import PRESETS, Guide
 from ..planners import PLANNERS, Options, diffusion_steps, stitch_candidates, stitch_stream
 from ..stitching import StitchResult
 from ..validity import paths_pass
+from .compare import KeptRun, RunShelf, compare_readout, other_step
 from .controls import Controls, bounded
 from .draw_loop import DrawLoop
 from .focus import NUMBER, PathJudge, focus_readout, pick
@@ -45,6 +46,9 @@ from .stitch_trace import StitchTrace, counted
 
 PLAY_SECONDS = 4.0  # an animation of the chosen trajectory, whatever its number of waypoints
 PLAY_HOLD_SECONDS = 1.0  # at the end of the path, before the robot goes back to the start
+
+NO_COMPARISON = "Finish two runs on this scene to compare them."
+PICK_COMPARISON = "Pick an earlier run in **Compare with** to draw it beside this one."
 
 # s: during a run, at most one draw per this interval (every step is kept; the newest is drawn).
 LIVE_DRAW_INTERVAL = 0.2
@@ -79,6 +83,7 @@ class RunPanel:
         self._busy: str | None = None  # "run" or "stitch" while that worker works
         self._runs = 0  # runs started since the app started: the messages number them
         self._history: RunHistory | None = None
+        self._shelf = RunShelf()  # finished runs on this scene, for Compare with
         self._trace: StitchTrace | None = None
         self._exact: np.ndarray | None = None  # (G, N) bool: pybullet passes the run's final samples
         self._run_options = options
@@ -110,7 +115,7 @@ class RunPanel:
         c.play.on_click(lambda _: post(self._play))
         c.save.on_click(lambda _: post(self._save))
         c.download.on_click(lambda event: post(lambda: self._download(event.client)))
-        redrawn = (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.every, c.event, c.focus)
+        redrawn = (c.step_slider, c.waypoint, c.samples_on, c.arrow_scale, c.every, c.event, c.focus, c.compare)
         for widget in (*redrawn, c.focus_sample):
             widget.on_update(lambda _: self.loop.want())
         c.focus_sample.on_update(lambda _: post(lambda: setattr(c.focus, "value", NUMBER)))  # a number picks
@@ -194,6 +199,10 @@ class RunPanel:
                 self._context.close()
             self._history, self._trace, self._exact, self._focus = None, None, None, None
             self._prepared, self._context, self._problem = prepared, prepared.context, prepared.problem
+        self._shelf.clear()  # their paths are another problem's
+        self.controls.set_compare_choices(self._shelf.labels(None))
+        self._run_view.show_compared(None)
+        self.controls.compare_text.content = NO_COMPARISON
         if self._judge is not None:
             self._judge.close()
         self._judge = PathJudge(prepared.scene, prepared.context.robot) if prepared.context is not None else None
@@ -280,6 +289,7 @@ class RunPanel:
         self._verdicts, self._focus_jump, self._focus_plotted = {}, None, None
         c.focus_sample.max = len(guides) * options.samples - 1
         self._run_view.new_run(len(guides), options.samples)
+        c.set_compare_choices(self._shelf.labels(history))
         c.set_run_guides(guides, self.loop.want)
         c.set_events(0)
         c.event_text.content = "Press **Stitch** after a run."
@@ -340,6 +350,8 @@ class RunPanel:
         with self._lock:
             self._exact = passed
         self._busy = None
+        self._shelf.add(KeptRun(history, self._run_options, passed, run_s))
+        self.controls.set_compare_choices(self._shelf.labels(history))
         colliding = history.steps[-1].colliding.cpu().numpy()
         self._message(
             f"**{history.planner}** (run {history.number}) done in {run_s:.1f} s: {int((~colliding).sum())} of "
@@ -460,21 +472,40 @@ class RunPanel:
         except SaveRefused as e:
             self._message(f"**Saving refused:** {e}")
             return
-        history = self._history
+        history, context = self._history, self._context
+        other = self._shelf.get(self.controls.compare.value)  # the compared run is saved beside it
+        if other is not None and other.history is not history:
+            try:
+                other_path = recording_path(
+                    self.recordings_dir, f"{path.stem}_run{other.history.number}", self.controls.overwrite.value
+                )
+            except SaveRefused as e:
+                self._message(f"**Saving refused:** {e}")
+                return
+        else:
+            other = other_path = None
 
         def write() -> None:  # a file takes seconds: off the loop, which only gets the verdict
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                written = write_to(path)
+                written = [write_to(path)]
+                if other is not None:
+                    frames = other.history.frames
+                    written.append(write_recording(other_path, context, other.history.guides, frames))
             except (OSError, ValueError) as e:
                 _say(f"saving failed: {e}")
                 text = f"**Saving failed:** {e}"  # the name e is gone by the time the loop runs the command
                 self.loop.post(lambda: self._message(text))
                 return
-            _say(f"saved recording {written}")
-            self.loop.post(
-                lambda: self._message(f"Saved `{written}` ({len(history)} steps). Open it with `rerun {written}`.")
-            )
+            _say(f"saved recording{'s' if other else ''} {' and '.join(map(str, written))}")
+            if other is None:
+                text = f"Saved `{written[0]}` ({len(history)} steps). Open it with `rerun {written[0]}`."
+            else:
+                text = (
+                    f"Saved run {history.number} as `{written[0]}` and run {other.history.number} as "
+                    f"`{written[1]}`. Open both with `rerun {written[0]} {written[1]}`."
+                )
+            self.loop.post(lambda: self._message(text))
 
         threading.Thread(target=write, daemon=True, name="gpd-save").start()
 
@@ -530,6 +561,7 @@ class RunPanel:
             stitched=trace is not None and trace.final_hands is not None,
         )
         c.readout.content = readout(history, frame, self._exact)
+        self._draw_compared(history, frame)
         if len(history) != self._plotted:
             self._plotted = len(history)
             c.plot_costs(*history.cost_series())
@@ -538,6 +570,19 @@ class RunPanel:
             self._run_view.show_stitching(trace, event)
             if 0 <= event < len(trace.events):
                 c.event_text.content = f"**Event {event + 1} / {len(trace.events)}:** {trace.events[event].text}"
+
+    def _draw_compared(self, history: RunHistory, frame: StepFrame) -> None:
+        """The run chosen in *Compare with* at the same step, and the two runs' readout."""
+        c = self.controls
+        other = self._shelf.get(c.compare.value)
+        if other is None or other.history is history:
+            self._run_view.show_compared(None)
+            c.compare_text.content = NO_COMPARISON if len(c.compare.options) < 2 else PICK_COMPARISON
+            return
+        other_frame = other.history.frame_at(other_step(frame.t, other.history))
+        self._run_view.show_compared(other_frame)
+        kept = self._shelf.find(history)
+        c.compare_text.content = compare_readout(history, self._run_options, frame, kept, other, other_frame)
 
     # ------------------------------------------------------------------ focus (on the loop)
 

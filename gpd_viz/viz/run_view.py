@@ -46,6 +46,7 @@ BEST_COLOR = (15, 15, 15)
 FOCUS_COLOR, DIM_COLOR = (220, 0, 140), (205, 205, 205)
 WINDOW_COLOR, STITCH_COLOR, FINAL_COLOR = (230, 30, 30), (255, 200, 0), (30, 190, 60)
 WAYPOINT_GHOST = (40, 110, 230, 0.45)
+COMPARED_COLOR = (0, 128, 118)  # teal: another kept run, drawn beside the one on show
 # Drawn lengths: an arrow is capped so that no sample's update reaches across the scene at any scale.
 ARROW_CAP = 0.08  # m
 MANY_SAMPLES = 64  # above this many samples: the 64 lowest-cost paths, thinner, hidden once stitched
@@ -60,7 +61,7 @@ LEGEND = (
     "**Colours:** paths blue (low cost at this step) to orange (high); **black**: the best sample; light: "
     "control polygons and points, in their guide's colour; arrows: each guide's pull on its best and worst "
     "sample (magenta: the focused sample); stitching: red windows collide, yellow stitches, **green** the "
-    "final path."
+    "final path; **teal**: the run chosen in *Compare with*."
 )
 
 
@@ -131,6 +132,7 @@ class RunView:
         self._held_robot: Robot | None = None
         self._held: list[viser.BoxHandle] = []
         self._held_made = 0  # for fresh node names
+        self._compared: tuple[viser.LineSegmentsHandle, viser.LineSegmentsHandle] | None = None  # paths, best
 
     def set_robot(self, urdf: yourdfpy.URDF, finger_opening: float) -> None:
         """A scene with another URDF: rebuild the ghost from it."""
@@ -180,6 +182,32 @@ class RunView:
             )
             for i, a in enumerate(attached)
         ]
+
+    def show_compared(self, frame: StepFrame | None) -> None:
+        """Another kept run's step beside the run on show: its paths light teal (each guide's lowest-cost ones
+        above MANY_SAMPLES), its best sample thick; None hides them. The nodes are made once and reused."""
+        if frame is None:
+            if self._compared is not None:
+                for node in self._compared:
+                    node.visible = False
+            return
+        if self._compared is None:
+            scene = self._server.scene
+            light = tuple(int(v) for v in lighten(np.array(COMPARED_COLOR), 0.45))
+            self._compared = (
+                scene.add_line_segments(
+                    "/compared/trajectories", EMPTY, light, thickness=1.5, thickness_units="screen"
+                ),
+                scene.add_line_segments(
+                    "/compared/best", EMPTY, COMPARED_COLOR, thickness=5.0, thickness_units="screen"
+                ),
+            )
+        paths, best = self._compared
+        keep = drawn_waypoints(frame.paths.shape[2])
+        chosen = shown_samples(frame.cost, False)
+        paths.points = polylines(np.take_along_axis(frame.paths, chosen[:, :, None, None], axis=1)[:, :, keep])
+        best.points = polylines(frame.paths[frame.best][keep])
+        paths.visible = best.visible = True
 
     def clear(self) -> None:
         if self._root is not None:
