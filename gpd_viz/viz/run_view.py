@@ -47,6 +47,7 @@ FOCUS_COLOR, DIM_COLOR = (220, 0, 140), (205, 205, 205)
 WINDOW_COLOR, STITCH_COLOR, FINAL_COLOR = (230, 30, 30), (255, 200, 0), (30, 190, 60)
 WAYPOINT_GHOST = (40, 110, 230, 0.45)
 COMPARED_COLOR = (0, 128, 118)  # teal: another kept run, drawn beside the one on show
+COMPARED_LIGHTEN = 0.45  # its paths other than the best: this share of the way to white
 # Drawn lengths: an arrow is capped so that no sample's update reaches across the scene at any scale.
 ARROW_CAP = 0.08  # m
 MANY_SAMPLES = 64  # above this many samples: the 64 lowest-cost paths, thinner, hidden once stitched
@@ -193,7 +194,7 @@ class RunView:
             return
         if self._compared is None:
             scene = self._server.scene
-            light = tuple(int(v) for v in lighten(np.array(COMPARED_COLOR), 0.45))
+            light = tuple(int(v) for v in lighten(np.array(COMPARED_COLOR), COMPARED_LIGHTEN))
             self._compared = (
                 scene.add_line_segments(
                     "/compared/trajectories", EMPTY, light, thickness=1.5, thickness_units="screen"
