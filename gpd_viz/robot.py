@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ._silence import silenced
 from .geometry import quaternion_xyzw_to_matrix
 from .kernel import KernelRobot
 from .scene import DEFAULT_FINGER_OPENING, Attached, Box, JointGoal, RobotSetup, Scene, SceneError
@@ -128,22 +127,30 @@ def _kinematics_only(urdf: bytes) -> tuple[str, list[str]]:
     return ET.tostring(root, encoding="unicode"), continuous
 
 
+def _ignore(message: str) -> None:
+    pass
+
+
 @functools.lru_cache(maxsize=8)
 def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], Chain]:
     """Frames in topological order and the chain, parsed once per file."""
     import logging
 
     import pytorch_kinematics as pk
+    from pytorch_kinematics.urdf_parser_py.xml_reflection import core
 
     logging.getLogger("pytorch_kinematics").setLevel(logging.ERROR)
+    # The parser writes a line to stderr per URDF tag it does not know. Its hook is replaced rather than
+    # stdout and stderr silenced: a redirect is process-wide, and it swallowed another thread's output (the
+    # app's "showing" line, while a warm-up thread parsed the Panda).
+    core.on_error = _ignore
     try:
         data = Path(urdf).read_bytes()
     except OSError as e:
         raise FileNotFoundError(f"{urdf}: cannot read robot URDF ({e.strerror or e})") from None
     try:
         text, continuous = _kinematics_only(data)
-        with silenced():  # the parser prints a line per URDF tag it does not know
-            chain = pk.build_chain_from_urdf(text).to(dtype=torch.float64)
+        chain = pk.build_chain_from_urdf(text).to(dtype=torch.float64)
     except Exception as e:  # the parser's own errors have no common base
         raise ValueError(f"{urdf}: cannot read the URDF's kinematic tree ({type(e).__name__}: {e})") from None
     if continuous:

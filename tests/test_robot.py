@@ -371,3 +371,34 @@ def test_a_card_that_does_not_fit_is_named(tmp_path):
         scene_from_dict({**data, "robot": {"card": str(tmp_path / "nowhere")}})
     with pytest.raises(SceneError, match="robot.card: a prepared robot names its URDF and spheres itself"):
         scene_from_dict({**data, "robot": {"card": str(folder), "urdf": "x.urdf"}})
+
+
+def test_parsing_a_urdf_is_quiet_and_leaves_other_threads_output_alone(tmp_path, capfd):
+    """The parser's complaints about tags it does not know are dropped at their hook, not by redirecting stdout:
+    a redirect is process-wide, and it swallowed the app's "showing" line while a warm-up thread parsed."""
+    import threading
+    import time
+
+    from gpd_viz.robot import _read_tree
+
+    text = other_arm(XARM6).read_text().replace("<robot ", '<robot extra="1" ', 1)
+    urdf = tmp_path / "xarm6_with_an_unknown_attribute.urdf"
+    urdf.write_text(text.replace('filename="', f'filename="{other_arm(XARM6).parent}/'))
+    printed = threading.Event()
+
+    def parse() -> None:
+        while not printed.is_set():
+            _read_tree.cache_clear()
+            _read_tree(str(urdf))
+
+    parser = threading.Thread(target=parse)
+    parser.start()
+    try:
+        for k in range(200):  # over about a second: many parses
+            print(f"line {k}", flush=True)
+            time.sleep(0.005)
+    finally:
+        printed.set()
+        parser.join()
+    out, err = capfd.readouterr()
+    assert out.splitlines() == [f"line {k}" for k in range(200)] and err == ""
