@@ -21,7 +21,8 @@ def test_the_iiwas_scene_runs_stitches_focuses_and_saves(browser, tmp_path):
     args = ["--scene", str(SCENES / "iiwa_dresser.json"), "--samples", "4", "--recordings-dir", str(tmp_path)]
     with start_app(args, tmp_path) as (url, process):
         page = open_page(browser, url, {"width": 1100, "height": 720})
-        assert page.get_by_role("combobox", name="Scene").input_value() == "iiwa_dresser.json"
+        # the file's name, or its path when the bundled scenes are another checkout's
+        assert page.get_by_role("combobox", name="Scene").input_value().endswith("iiwa_dresser.json")
         run_once(page, 1)
         page.get_by_text(re.compile(r"\d+ of 4 pass pybullet")).first.wait_for()  # the robot's own prior ran
         scrub_to(page, 8)
