@@ -11,6 +11,7 @@ import viser
 
 from conftest import SCENES
 from gpd_viz.planners import Context, Options
+from gpd_viz.robot import scene_robot
 from gpd_viz.scene import load_scene
 from gpd_viz.stitching import Segment, StitchResult
 from gpd_viz.viz import run_panel
@@ -90,7 +91,8 @@ def test_the_scene_dropdown_lists_the_scenes_for_the_robot_on_show(tmp_path):
         if "card" in data["robot"]:  # named from the scenes folder
             data["robot"]["card"] = str((SCENES / data["robot"]["card"]).resolve())
         (tmp_path / name).write_text(json.dumps(data))
-    iiwa, label = scene_choices(tmp_path, tmp_path / "iiwa_dresser.json")
+    shown = {name: scene_robot(load_scene(tmp_path / name)).urdf for name in ("dresser.json", "iiwa_dresser.json")}
+    iiwa, label = scene_choices(tmp_path, tmp_path / "iiwa_dresser.json", shown["iiwa_dresser.json"])
     assert (sorted(iiwa), label) == (["broken.json", "iiwa_dresser.json"], "iiwa_dresser.json")
-    panda, label = scene_choices(tmp_path, tmp_path / "dresser.json")
+    panda, label = scene_choices(tmp_path, tmp_path / "dresser.json", shown["dresser.json"])
     assert (sorted(panda), label) == (["broken.json", "dresser.json"], "dresser.json")

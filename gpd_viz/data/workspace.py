@@ -57,8 +57,8 @@ def grasp_depth(robot: Robot) -> float:
 
 
 def workspace_of(robot: Robot) -> Workspace:
-    """The :class:`Workspace` of ``robot``, from its joint axes, limits and tool spheres (deterministic)."""
-    robot = Robot.of(robot.setup, dtype=torch.float64)
+    """The :class:`Workspace` of ``robot`` (in float64, as :func:`setup_workspace` builds it), from its joint
+    axes, limits and tool spheres (deterministic)."""
     points, axes = robot.joint_axes(torch.zeros(robot.dof, dtype=torch.float64))
     crossing = [k for k in range(1, robot.dof) if abs(float(axes[k] @ axes[0])) < 0.99]
     shoulder = points[crossing[0] if crossing else 0]

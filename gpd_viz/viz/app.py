@@ -56,14 +56,14 @@ def _robot_urdf(path: Path) -> Path | None:
     return Path(urdf).resolve() if urdf is not None else panda_urdf_path().resolve()
 
 
-def scene_choices(scenes_dir: Path, first: Path) -> tuple[dict[str, Path], str]:
+def scene_choices(scenes_dir: Path, first: Path, urdf: Path) -> tuple[dict[str, Path], str]:
     """Dropdown labels to files (``scenes_dir/*.json`` by file name, and ``first``), and ``first``'s label.
 
-    Scenes for another robot than ``first``'s are left out: the page's robots are built once. Files that do
-    not read stay, so that picking one shows what is wrong with it."""
-    robot = _robot_urdf(first)
+    Scenes for another robot than ``urdf`` (``first``'s) are left out: the page's robots are built once. Files
+    that do not read stay, so that picking one shows what is wrong with it."""
+    robot = urdf.resolve()
     files = sorted(scenes_dir.glob("*.json"))
-    choices = {p.name: p for p in files if robot is None or _robot_urdf(p) in (robot, None)}
+    choices = {p.name: p for p in files if _robot_urdf(p) in (robot, None)}
     for label, path in choices.items():
         if path.resolve() == first.resolve():
             return choices, label
@@ -317,7 +317,7 @@ def main(
         return _fail(_port_in_use(host, port))
     threading.Thread(target=warm_up, name="compile-costs", daemon=True).start()
     if scene_path.suffix == ".json":
-        choices, label = scene_choices(scenes_dir, scene_path)
+        choices, label = scene_choices(scenes_dir, scene_path, prepared.robot.urdf)
     else:
         choices, label = set_choices(selection)
         for error in selection.skipped:
