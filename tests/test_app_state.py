@@ -96,3 +96,32 @@ def test_the_scene_dropdown_lists_the_scenes_for_the_robot_on_show(tmp_path):
     assert (sorted(iiwa), label) == (["broken.json", "iiwa_dresser.json"], "iiwa_dresser.json")
     panda, label = scene_choices(tmp_path, tmp_path / "dresser.json", shown["dresser.json"])
     assert (sorted(panda), label) == (["broken.json", "dresser.json"], "dresser.json")
+
+
+def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_waits_for_it():
+    """The run's message comes as the planner ends, saying pybullet's check is running; Stitch pressed during
+    the check starts once the verdict is in, instead of being refused."""
+    path = SCENES / "dresser.json"
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        app = App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=32), 64)
+        panel = app.run_panel
+        panel.run(step_only=False)
+        wait_until(lambda: "check of the final samples is running" in panel.controls.message.content, "the run's end")
+
+        def press_stitch() -> tuple[bool, str]:  # on the loop, so the check cannot end between the two
+            checking = panel.exact is None
+            panel._stitch()
+            return checking, panel.controls.message.content
+
+        checking, said = panel.loop.call(press_stitch)
+        assert checking, "pybullet's check was done before Stitch was pressed: a check of 32 paths takes longer"
+        assert said == "**Stitch** starts once pybullet's check of the final samples is done."
+        wait_until(lambda: panel.exact is not None, "pybullet's verdict")
+        wait_until(
+            lambda: any(word in panel.controls.message.content for word in ("Stitched", "Nothing to stitch", "failed")),
+            "the stitching that waited for the verdict",
+        )
+        assert "**Stitching failed:**" not in panel.controls.message.content  # an error, not a verdict
+    finally:
+        server.stop()

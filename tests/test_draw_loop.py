@@ -62,3 +62,22 @@ def test_a_failing_command_is_reported_and_the_loop_goes_on(capfd):
     loop.post(lambda: 1 / 0)
     assert loop.call(lambda: "alive") == "alive"
     assert "drawing failed: ZeroDivisionError" in capfd.readouterr().err
+
+
+def test_redraws_are_spaced_while_throttled_and_the_next_comes_at_once_when_it_stops():
+    """A run streaming draws at most once per interval; the draw after its end (the final step) is not held
+    back to the spacing's deadline."""
+    draws, streaming = [], [True]
+    loop = DrawLoop(lambda: draws.append(time.monotonic()), throttle=lambda: streaming[0], interval=30.0)
+    loop.want()
+    deadline = time.monotonic() + 30
+    while not draws and time.monotonic() < deadline:
+        time.sleep(0.01)
+    loop.want()
+    time.sleep(0.3)
+    assert len(draws) == 1  # held: the next may come 30 s after the first
+    asked = time.monotonic()
+    loop.post(lambda: (streaming.__setitem__(0, False), loop.want()))  # the run ends, as _run_done does
+    while len(draws) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert len(draws) == 2 and draws[1] - asked < 5.0

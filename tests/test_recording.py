@@ -301,3 +301,55 @@ def test_a_pose_outside_the_limits_is_recorded_where_it_is(tmp_path):
     link1 = [link1[k] for k in sorted(link1)]
     expected = [[0.0, 0.0, np.sin(a / 2), np.cos(a / 2)] for a in angles]  # xyzw about the joint's z axis
     np.testing.assert_allclose(link1, expected, atol=1e-6)
+
+
+def pair_runs(context, runs):
+    """(part, planner, seed) -> PairedRuns of 2 samples and 4 steps each, planned here."""
+    from gpd_viz.costs import PRESETS
+    from gpd_viz.planners import PLANNERS, Options, diffusion_steps
+    from gpd_viz.viz.history import frame_from_step
+    from gpd_viz.viz.recorder import PairedRun
+
+    paired = []
+    for part, planner, seed in runs:
+        guides = PRESETS[PLANNERS[planner].preset]
+        steps = diffusion_steps(PLANNERS[planner], context, Options(samples=2, seed=seed, steps=4), guides)
+        paired.append(PairedRun(part, f"{planner}, seed {seed}", guides, [frame_from_step(context, s) for s in steps]))
+    return tuple(paired)
+
+
+@pytest.mark.slow
+def test_a_pair_recording_holds_both_runs_in_two_views_side_by_side(tmp_path):
+    """The app's Save with a run in *Compare with*: one file, each run's entities under its own part, one 3D
+    view per run that leaves the other run out, and each guide's min cost of both runs in one plot."""
+    import numpy as np
+
+    from gpd_viz.planners import Context
+    from gpd_viz.scene import load_scene
+    from gpd_viz.viz.recorder import write_pair
+
+    with Context.build(load_scene(ROOT / "scenes" / "dresser.json")) as context:
+        runs = pair_runs(context, (("run_2", "gpd", 0), ("run_1", "gpd-7g", 1)))
+        path = write_pair(tmp_path / "pair.rrd", context, runs)
+    verified = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(path)], capture_output=True)
+    assert verified.returncode == 0, verified.stderr.decode()[-2000:]
+    steps = steps_per_entity(path)
+    for run in runs:
+        assert steps[f"/world/{run.part}/diffusion/best"] == set(range(5))
+        assert steps[f"/costs/{run.part}/colliding"] == set(range(5))
+        best = by_step(path, f"/world/{run.part}/diffusion/best", "LineStrips3D:strips")
+        np.testing.assert_allclose(best[0][0], run.frames[-1].paths[run.frames[-1].best], rtol=1e-5)
+    assert len([e for e in steps if e.startswith("/costs/run_1/") and e.endswith("/min")]) == 7
+    assert [e for e in steps if e.startswith("/costs/run_2/") and e.endswith("/min")] == ["/costs/run_2/swept-3cm/min"]
+    assert "/world/diffusion/best" not in steps  # nothing of either run outside its part
+
+    from rerun.chunk import RrdReader
+
+    (store,) = RrdReader(path).blueprints()
+    views = [e for e in components(path, store).values() if "ViewBlueprint:class_identifier" in e]
+    spatial = [v["ViewBlueprint:display_name"][0][0] for v in views if v["ViewBlueprint:class_identifier"] == [["3D"]]]
+    assert sorted(spatial) == ["gpd, seed 0", "gpd-7g, seed 1"], spatial
+    queries = {str(e["ViewContents:query"]): e for e in components(path, store).values() if "ViewContents:query" in e}
+    assert any("- /world/run_1/**" in q and "- /world/run_2/samples/**" in q for q in queries), list(queries)
+    assert any("- /world/run_2/**" in q and "- /world/run_1/samples/**" in q for q in queries), list(queries)
+    assert any("/costs/run_2/swept-3cm/min" in q and "/costs/run_1/swept-3cm/min" in q for q in queries), list(queries)

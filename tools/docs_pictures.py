@@ -10,7 +10,8 @@
   viewer, once its 3D view has settled.
 - ``steps``: ``app_gpd_t8.png``, ``app_gpd7g_t8.png`` and ``app_gpd7g_stitched.png``: gpd and gpd-7g with
   32 samples per guide at t = 8 (and gpd-7g after Stitch), at 1400 x 850.
-- ``compare``: ``app_compare.png``: guidance scale 1 against 2 on the dresser (8 samples), compared at t = 8.
+- ``compare``: ``app_compare.png``: guidance scale 1 against 2 on the dresser (8 samples), compared at t = 8;
+  ``rerun_pair.png``: the two saved as a pair (Save with a run in *Compare with*) in Rerun's web viewer.
 - ``iiwa``: ``iiwa_app.png`` and ``iiwa_rerun.png``: the app and a recording, as ``app`` and ``rerun``, on
   ``scenes/iiwa_dresser.json`` with the iiwa's own prior.
 """
@@ -97,8 +98,10 @@ def steps_pictures(out: Path, logs: Path) -> None:
 
 
 def compare_picture(out: Path, logs: Path) -> None:
-    """Guidance scale 1 (run 1) against 2 (run 2) on the dresser, compared at t = 8."""
-    args = ["--scene", str(DRESSER), "--samples", "8"]
+    """Guidance scale 1 (run 1) against 2 (run 2) on the dresser, compared at t = 8; the pair saved and opened
+    in Rerun's web viewer."""
+    recordings = logs / "recordings"
+    args = ["--scene", str(DRESSER), "--samples", "8", "--recordings-dir", str(recordings)]
     with start_app(args, logs, ROOT) as (url, _), chromium() as browser:
         page = open_page(browser, url, STEPS_VIEWPORT)
         run_once(page, 1)
@@ -114,6 +117,12 @@ def compare_picture(out: Path, logs: Path) -> None:
         dismiss_notice(page)
         page.wait_for_timeout(2000)
         save_png(page.screenshot(), out / "app_compare.png")
+        page.get_by_role("button", name="Save recording").click()  # as dresser.rrd and dresser_vs_run1.rrd
+        page.get_by_text("shows the two side by side").wait_for(timeout=STITCH_TIMEOUT_MS)
+    with chromium(VIEWER_ARGS) as browser, web_viewer(recordings / "dresser_vs_run1.rrd", logs / "rerun.log") as url:
+        shot = settled_screenshot(browser, url)
+    Image.fromarray(shot).save(out / "rerun_pair.png", optimize=True)
+    print(f"wrote {out / 'rerun_pair.png'}")
 
 
 def iiwa_pictures(out: Path, logs: Path) -> None:

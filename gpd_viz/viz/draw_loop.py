@@ -8,7 +8,8 @@ callbacks and the planner's worker threads only hand it commands. It runs, in or
   streaming steps) leaves only its newest state to draw;
 - the redraw of what the sliders ask for (:meth:`DrawLoop.want`), coalesced: however
   often it is asked for, it is drawn once, after the commands posted before it; while
-  ``throttle()`` holds (a run streaming), at most once per ``interval``;
+  ``throttle()`` holds (a run streaming), at most once per ``interval``, and at once
+  when it stops holding;
 - one animation (:meth:`DrawLoop.animate`): an iterator whose every step updates the
   scene and yields the seconds until its next step.
 
@@ -113,7 +114,8 @@ class DrawLoop:
                 commands = list(self._commands.values())
                 self._commands.clear()
                 frame_due = self._animation is not None and now >= self._next_frame
-                draw_due = self._wanted and now >= self._next_draw
+                # The spacing holds only while throttled: the draw that follows a run's end is not held back.
+                draw_due = self._wanted and (now >= self._next_draw or not self._guarded(self._throttle))
                 if commands or frame_due or draw_due:
                     if draw_due:
                         self._wanted = False

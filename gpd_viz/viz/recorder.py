@@ -28,6 +28,7 @@ import re
 import sys
 import tempfile
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -116,6 +117,65 @@ def entity_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", text)
 
 
+def run_entity(path: str, part: str) -> str:
+    """A run's own entity in a recording of several: ``part`` after the path's top
+    (``world/diffusion/best`` -> ``world/run_2/diffusion/best``); unchanged for ``part=""``."""
+    if not part:
+        return path
+    top, rest = path.split("/", 1)
+    return f"{top}/{part}/{rest}"
+
+
+@dataclass(frozen=True)
+class PairedRun:
+    """One run of a recorded pair: its entities go under ``part``, its view is named ``label``."""
+
+    part: str
+    label: str
+    guides: tuple[Guide, ...]
+    frames: list[StepFrame]
+    trace: object = None  # its StitchTrace, if stitched
+
+
+def pair_blueprint(runs: tuple[PairedRun, ...]) -> rrb.Blueprint:
+    """Two runs side by side: one 3D view each (the shared world and that run's entities), both on the
+    ``diffusion_step`` timeline, and per guide name one plot of both runs' min cost, then both runs'
+    colliding counts and the stitching logs."""
+    views = []
+    for run in runs:
+        hidden = [f"- /world/{other.part}/**" for other in runs if other is not run]
+        views.append(
+            rrb.Spatial3DView(
+                origin="/world",
+                name=run.label,
+                contents=["+ /world/**", *hidden, f"- /world/{run.part}/samples/**"],
+                spatial_information=rrb.SpatialInformation(target_frame=WORLD_FRAME),
+            )
+        )
+    names = list(dict.fromkeys(entity_name(guide.name) for run in runs for guide in run.guides))
+    plots = [
+        rrb.TimeSeriesView(name=f"min cost {name}", contents=[f"+ /costs/{run.part}/{name}/min" for run in runs])
+        for name in names
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            *views,
+            rrb.Vertical(
+                rrb.Grid(*plots) if len(plots) > 1 else plots[0],
+                rrb.TimeSeriesView(
+                    name="colliding samples (sphere model)",
+                    contents=[f"+ /costs/{run.part}/colliding" for run in runs],
+                ),
+                rrb.TextLogView(origin="/stitch", name="stitch events"),
+            ),
+            column_shares=[2, 2, 1.5],
+        ),
+        rrb.TimePanel(timeline="diffusion_step", state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
 class Recorder:
     """One run's recording, to a file and/or a viewer; call the ``log_*`` methods, then :meth:`close`.
 
@@ -130,9 +190,11 @@ class Recorder:
         live: Live | None = None,
         name: str | None = None,
         focus: tuple[int, int] | None = None,
+        layout: rrb.Blueprint | None = None,
     ):
         """Logs to the file ``path`` and/or the ``live`` viewer, if it is there (then :attr:`streaming`): one
-        recording stream, the same entities and blueprint on every sink; ``name`` names it in the viewer."""
+        recording stream, the same entities and blueprint on every sink; ``name`` names it in the viewer;
+        ``layout`` replaces the one-run blueprint (a pair's, :func:`pair_blueprint`)."""
         self.path = None if path is None else Path(path)
         viewer = live.sink() if live is not None else None
         self.streaming = viewer is not None  # until the viewer is found gone
@@ -144,14 +206,23 @@ class Recorder:
         if viewer is not None:
             sinks.append(viewer)
         self._context, self._guides = context, guides
+        self._run_part, self._robot_follows = "", True  # a single run: its entities at the top (select_run)
         # A recording id of its own: by default every stream of a process shares one, and a viewer merges them.
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
         self._rec.set_sinks(*sinks)
         if name is not None:
             self._rec.send_recording_name(name)
-        self._rec.send_blueprint(blueprint(guides, focus))
+        self._rec.send_blueprint(layout if layout is not None else blueprint(guides, focus))
         self._tmp = tempfile.TemporaryDirectory(prefix="gpd_viz_urdf_")
         self._log_world(context.scene)
+
+    def select_run(self, guides: tuple[Guide, ...], part: str, robot_follows: bool) -> None:
+        """Log the next run of a pair: its ``guides``, its entities under ``part`` (:func:`run_entity`), and
+        whether the robot moves along its plan (one robot, so one run of the pair)."""
+        self._guides, self._run_part, self._robot_follows = guides, part, robot_follows
+
+    def _own(self, path: str) -> str:
+        return run_entity(path, self._run_part)
 
     # ------------------------------------------------------------------ static world
 
@@ -233,27 +304,28 @@ class Recorder:
         for i, guide in enumerate(self._guides[:g]):
             name = entity_name(guide.name)
             rec.log(
-                f"world/diffusion/control_points/{name}",
+                self._own(f"world/diffusion/control_points/{name}"),
                 rr.LineStrips3D(frame.control[i], colors=[guide_color(i)] * n, radii=[0.002] * n),
             )
             start = frame.arrow_from[i].reshape(-1, 3)
             rec.log(
-                f"world/diffusion/gradients/{name}",
+                self._own(f"world/diffusion/gradients/{name}"),
                 rr.Arrows3D(
                     origins=start,
                     vectors=frame.arrow_to[i].reshape(-1, 3) - start,
                     colors=[guide_color(i)] * len(start),
                 ),
             )
-            rec.log(f"costs/{name}/min", rr.Scalars(float(frame.cost_min[i])))
-            rec.log(f"costs/{name}/mean", rr.Scalars(float(frame.cost_mean[i])))
+            rec.log(self._own(f"costs/{name}/min"), rr.Scalars(float(frame.cost_min[i])))
+            rec.log(self._own(f"costs/{name}/mean"), rr.Scalars(float(frame.cost_mean[i])))
         colours = cost_colors(frame.cost, 1)[:, 0]  # one colour per sample
         rec.log(
-            "world/diffusion/trajectories",
+            self._own("world/diffusion/trajectories"),
             rr.LineStrips3D(frame.paths.reshape(g * n, -1, 3), colors=colours, radii=[0.003] * (g * n)),
         )
-        rec.log("world/diffusion/best", rr.LineStrips3D([frame.paths[frame.best]], colors=[BEST_COLOR], radii=[0.008]))
-        rec.log("costs/colliding", rr.Scalars(float(frame.colliding.sum())))
+        best = rr.LineStrips3D([frame.paths[frame.best]], colors=[BEST_COLOR], radii=[0.008])
+        rec.log(self._own("world/diffusion/best"), best)
+        rec.log(self._own("costs/colliding"), rr.Scalars(float(frame.colliding.sum())))
 
     def log_samples(self, frames: list[StepFrame]) -> None:
         """Each sample's control polygon, hand path and gradient arrows, and its cost, at every step of
@@ -269,7 +341,7 @@ class Recorder:
         g, n, _, arrows, _ = starts.shape
         for i, guide in enumerate(self._guides[:g]):
             for j in range(n):
-                entity = sample_entity(guide, j)
+                entity = self._own(sample_entity(guide, j))
                 self._rec.send_columns(
                     f"{entity}/control_points",
                     indexes=steps,
@@ -294,7 +366,7 @@ class Recorder:
                     ).partition([arrows] * k),
                 )
                 self._rec.send_columns(
-                    sample_entity(guide, j, "costs/samples"),
+                    self._own(sample_entity(guide, j, "costs/samples")),
                     indexes=steps,
                     columns=rr.Scalars.columns(scalars=cost[i, j]),
                 )
@@ -307,18 +379,18 @@ class Recorder:
         rec.reset_time()
         if trace.windows:
             rec.log(
-                "world/stitch/colliding_windows",
+                self._own("world/stitch/colliding_windows"),
                 rr.LineStrips3D(trace.windows, colors=[WINDOW_COLOR] * len(trace.windows), radii=[0.01]),
                 static=True,
             )
         rec.log(
-            "world/stitch/segments",
+            self._own("world/stitch/segments"),
             rr.LineStrips3D(trace.stitches, colors=[STITCH_COLOR] * len(trace.stitches), radii=[0.008]),
             static=True,
         )
         if trace.final_hands is not None:
             rec.log(
-                "world/stitch/final",
+                self._own("world/stitch/final"),
                 rr.LineStrips3D([trace.final_hands], colors=[FINAL_COLOR], radii=[0.008]),
                 static=True,
             )
@@ -327,15 +399,17 @@ class Recorder:
         rec.set_time("diffusion_step", sequence=0)
         for index, event in enumerate(trace.events):
             rec.set_time("stitch_event", sequence=index)
-            rec.log("stitch/events", rr.TextLog(event.text))
+            rec.log(self._own("stitch/events"), rr.TextLog(event.text))
         rec.reset_time()
 
     def log_plan(self, path: np.ndarray) -> None:
         """The chosen path (K, 7): the robot along the ``waypoint`` timeline, and its hand path."""
         self._rec.reset_time()
         hands = hand_positions(self._context, torch.as_tensor(path))
-        self._rec.log("world/plan", rr.LineStrips3D([hands], colors=[FINAL_COLOR], radii=[0.005]), static=True)
-        self._log_robot(path, "waypoint")
+        plan = rr.LineStrips3D([hands], colors=[FINAL_COLOR], radii=[0.005])
+        self._rec.log(self._own("world/plan"), plan, static=True)
+        if self._robot_follows:
+            self._log_robot(path, "waypoint")
 
     def log_outcome(self, last: StepFrame, trace=None) -> None:
         """The stitching, if it ran, and the plan: the stitched path, else the last step's best sample."""
@@ -391,4 +465,18 @@ def write_recording(
             recorder.log_step(frame)
         recorder.log_samples(frames)
         recorder.log_outcome(frames[-1], trace)
+    return recorder.path
+
+
+def write_pair(path: Path, context: Context, runs: tuple[PairedRun, ...]) -> Path:
+    """One recording of two (or more) kept runs of the same problem, side by side in Rerun
+    (:func:`pair_blueprint`); the robot moves along the first run's plan. The app's Save with a run in
+    *Compare with*."""
+    with Recorder(path, context, runs[0].guides, layout=pair_blueprint(runs)) as recorder:
+        for index, run in enumerate(runs):
+            recorder.select_run(run.guides, run.part, robot_follows=index == 0)
+            for frame in run.frames:
+                recorder.log_step(frame)
+            recorder.log_samples(run.frames)
+            recorder.log_outcome(run.frames[-1], run.trace)
     return recorder.path

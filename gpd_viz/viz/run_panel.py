@@ -30,14 +30,14 @@ from ..costs import PRESETS, Guide
 from ..planners import PLANNERS, Options, diffusion_steps, stitch_candidates, stitch_stream
 from ..stitching import StitchResult
 from ..validity import paths_pass
-from .compare import KeptRun, RunShelf, compare_readout, other_step
+from .compare import KeptRun, RunShelf, compare_readout, other_step, summary
 from .controls import Controls, bounded
 from .draw_loop import DrawLoop
 from .focus import NUMBER, PathJudge, focus_readout, pick
 from .history import RunHistory, StepFrame
 from .live import Live
 from .memory import give_back_freed_memory
-from .recorder import Recorder, entity_name, run_name, write_recording
+from .recorder import PairedRun, Recorder, entity_name, run_name, write_pair, write_recording
 from .run_view import RunView
 from .runner import Worker
 from .saving import SaveRefused, recording_path
@@ -80,7 +80,10 @@ class RunPanel:
         self._context = None
         self._problem: str | None = None
         self._worker: Worker | None = None
-        self._busy: str | None = None  # "run" or "stitch" while that worker works
+        self._busy: str | None = (
+            None  # "run", "check" (pybullet's verdict on a run) or "stitch" while that worker works
+        )
+        self._stitch_waiting = False  # Stitch was pressed during the check: it starts once the verdict is in
         self._runs = 0  # runs started since the app started: the messages number them
         self._history: RunHistory | None = None
         self._shelf = RunShelf()  # finished runs on this scene, for Compare with
@@ -226,7 +229,7 @@ class RunPanel:
             self._worker.cancel()
             self._worker.join(timeout=60)  # at most one planner step, or the exact check of one run
             self._worker = None
-        self._busy = None
+        self._busy, self._stitch_waiting = None, False
 
     def _close_recording(self) -> None:
         # Off the loop: closing waits seconds for a viewer that went away.
@@ -307,12 +310,14 @@ class RunPanel:
 
         def on_done(_) -> None:  # on the worker: the exact verdict, once per run, off the loop
             run_s = time.perf_counter() - started
+            # Said before pybullet's check, which takes as long as a short run: scrubbing needs no verdict.
+            self.loop.post(lambda: self._run_done(history, run_s))
             final = history.steps[-1].q
             passed = paths_pass(context.exact, final.flatten(0, 1).double().cpu().numpy()).reshape(final.shape[:2])
             check_s = time.perf_counter() - started - run_s
             if recorder is not None:  # the plan until Stitch: the best final sample, as Save writes it
                 recorder.log_outcome(history.frame_at(0))
-            self.loop.post(lambda: self._run_done(history, passed, run_s, check_s))
+            self.loop.post(lambda: self._run_checked(history, passed, run_s, check_s))
             if recorder is not None:
                 recorder.log_samples(history.frames)  # the per-sample entities, once per run, as Save writes them
                 recorder.flush()  # says now if the viewer went away during the run
@@ -344,7 +349,15 @@ class RunPanel:
             self.controls.step_slider.value = t
             self.loop.want()
 
-    def _run_done(self, history: RunHistory, passed: np.ndarray, run_s: float, check_s: float) -> None:
+    def _run_done(self, history: RunHistory, run_s: float) -> None:
+        """The planner has finished: the run can be scrubbed; pybullet's check of its final samples follows."""
+        if history is not self._history:
+            return
+        self._busy = "check"
+        self._message(f"{self._run_summary(history, run_s)}; pybullet's exact check of the final samples is running.")
+        self.loop.want()
+
+    def _run_checked(self, history: RunHistory, passed: np.ndarray, run_s: float, check_s: float) -> None:
         if history is not self._history:
             return
         with self._lock:
@@ -352,14 +365,22 @@ class RunPanel:
         self._busy = None
         self._shelf.add(KeptRun(history, self._run_options, passed, run_s))
         self.controls.set_compare_choices(self._shelf.labels(history))
-        colliding = history.steps[-1].colliding.cpu().numpy()
         self._message(
-            f"**{history.planner}** (run {history.number}) done in {run_s:.1f} s: {int((~colliding).sum())} of "
-            f"{colliding.size} samples collision-free (sphere model); **{int(passed.sum())} of {passed.size} pass "
-            f"pybullet** (exact check along the path, {check_s:.1f} s). **Stitch** next, or scrub the "
-            "steps."
+            f"{self._run_summary(history, run_s)}; **{int(passed.sum())} of {passed.size} pass pybullet** (exact "
+            f"check along the path, {check_s:.1f} s). **Stitch** next, or scrub the steps."
         )
         self.loop.want()
+        if self._stitch_waiting:
+            self._stitch_waiting = False
+            self._stitch()
+
+    @staticmethod
+    def _run_summary(history: RunHistory, run_s: float) -> str:
+        colliding = history.steps[-1].colliding.cpu().numpy()
+        return (
+            f"**{history.planner}** (run {history.number}) done in {run_s:.1f} s: {int((~colliding).sum())} of "
+            f"{colliding.size} samples collision-free (sphere model)"
+        )
 
     def _on_error(self, what: str, owner: object):
         def on_error(text: str) -> None:  # on the worker
@@ -370,7 +391,7 @@ class RunPanel:
 
     def _failed(self, what: str, owner: object, text: str) -> None:
         if owner is self._history or owner is self._trace:
-            self._busy = None
+            self._busy, self._stitch_waiting = None, False
             self._message(f"**{what} failed:** {text}")
 
     # ------------------------------------------------------------------ stitch (on the loop)
@@ -379,6 +400,10 @@ class RunPanel:
         history = self._history
         if history is None or not history.finished:
             self._message("**Stitch** needs a finished run: press **Run** first.")
+            return
+        if self._busy == "check":
+            self._stitch_waiting = True
+            self._message("**Stitch** starts once pybullet's check of the final samples is done.")
             return
         if self._busy is not None:
             self._message(f"Busy: wait for the current {'run' if self._busy == 'run' else 'stitching'} to finish.")
@@ -476,22 +501,34 @@ class RunPanel:
         other = self._shelf.get(self.controls.compare.value)  # the compared run is saved beside it
         if other is not None and other.history is not history:
             try:
-                other_path = recording_path(
-                    self.recordings_dir, f"{path.stem}_run{other.history.number}", self.controls.overwrite.value
+                pair_path = recording_path(
+                    self.recordings_dir, f"{path.stem}_vs_run{other.history.number}", self.controls.overwrite.value
                 )
             except SaveRefused as e:
                 self._message(f"**Saving refused:** {e}")
                 return
         else:
-            other = other_path = None
+            other = pair_path = None
+        trace, options = self._trace, self._run_options
 
         def write() -> None:  # a file takes seconds: off the loop, which only gets the verdict
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 written = [write_to(path)]
                 if other is not None:
-                    frames = other.history.frames
-                    written.append(write_recording(other_path, context, other.history.guides, frames))
+                    runs = (
+                        PairedRun(
+                            f"run_{history.number}",
+                            f"run {history.number}: {summary(history, options)}",
+                            history.guides,
+                            history.frames,
+                            trace,
+                        ),
+                        PairedRun(
+                            f"run_{other.history.number}", other.label, other.history.guides, other.history.frames
+                        ),
+                    )
+                    written.append(write_pair(pair_path, context, runs))
             except (OSError, ValueError) as e:
                 _say(f"saving failed: {e}")
                 text = f"**Saving failed:** {e}"  # the name e is gone by the time the loop runs the command
@@ -502,8 +539,8 @@ class RunPanel:
                 text = f"Saved `{written[0]}` ({len(history)} steps). Open it with `rerun {written[0]}`."
             else:
                 text = (
-                    f"Saved run {history.number} as `{written[0]}` and run {other.history.number} as "
-                    f"`{written[1]}`. Open both with `rerun {written[0]} {written[1]}`."
+                    f"Saved run {history.number} as `{written[0]}`, and the pair, run {history.number} beside run "
+                    f"{other.history.number}, as `{written[1]}`. `rerun {written[1]}` shows the two side by side."
                 )
             self.loop.post(lambda: self._message(text))
 

@@ -85,13 +85,18 @@ def test_an_earlier_run_is_drawn_beside_the_one_on_show_at_the_same_step(browser
             lambda: np.allclose(best.points, polylines(frame.paths[frame.best][drawn_waypoints(50)])), "run 1 at t = 5"
         )
         assert paths.visible and best.visible
-        # Save writes the compared run beside the one on show.
+        # Save writes the pair beside the run on show: run 2 and run 1, side by side in one recording.
         panel.loop.call(lambda: setattr(controls.record_path, "value", "pair"))
         page.get_by_role("button", name="Save recording").click()
-        page.get_by_text("Open both with").wait_for(timeout=RUN_TIMEOUT * 1000)
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["pair.rrd", "pair_run1.rrd"]
-        assert steps_per_entity(tmp_path / "pair_run1.rrd")["/world/diffusion/trajectories"] == set(range(65))
-        (plan,) = components(tmp_path / "pair_run1.rrd")["/world/plan"]["LineStrips3D:strips"]
+        page.get_by_text("shows the two side by side").wait_for(timeout=RUN_TIMEOUT * 1000)
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["pair.rrd", "pair_vs_run1.rrd"]
+        steps = steps_per_entity(tmp_path / "pair_vs_run1.rrd")
+        assert (
+            steps["/world/run_1/diffusion/trajectories"]
+            == steps["/world/run_2/diffusion/trajectories"]
+            == set(range(65))
+        )
+        (plan,) = components(tmp_path / "pair_vs_run1.rrd")["/world/run_1/plan"]["LineStrips3D:strips"]
         final = first.frame_at(0)
         np.testing.assert_allclose(np.array(plan[0]), final.paths[final.best], atol=1e-5)  # run 1's best path
         # A scene switch forgets the runs: their paths are another problem's.
