@@ -125,3 +125,26 @@ def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_wai
         assert "**Stitching failed:**" not in panel.controls.message.content  # an error, not a verdict
     finally:
         server.stop()
+
+
+def test_a_run_replaced_before_its_verdict_is_still_kept_for_comparison():
+    """Run pressed again while pybullet checks the last run: that run is kept, with its own options."""
+    path = SCENES / "dresser.json"
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        app = App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=32), 64)
+        panel = app.run_panel
+        panel.run(step_only=False)
+        wait_until(lambda: "check of the final samples is running" in panel.controls.message.content, "run 1's end")
+
+        def run_again() -> bool:  # on the loop, so the check cannot end between the two
+            checking = panel.exact is None
+            panel.controls.seed.value = 1
+            panel._run(step_only=False)
+            return checking
+
+        assert panel.loop.call(run_again), "run 1's check was over before Run was pressed again"
+        wait_until(lambda: panel.history.number == 2 and panel.exact is not None, "run 2's verdict")
+        assert panel.controls.compare.options[1:] == ("run 1: gpd, seed 0, 32 samples, scale 1, T 64",)
+    finally:
+        server.stop()

@@ -27,7 +27,7 @@ import viser
 
 from ..collision import Verdict
 from ..costs import PRESETS, Guide
-from ..planners import PLANNERS, Options, diffusion_steps, stitch_candidates, stitch_stream
+from ..planners import PLANNERS, Context, Options, diffusion_steps, stitch_candidates, stitch_stream
 from ..stitching import StitchResult
 from ..validity import paths_pass
 from .compare import KeptRun, RunShelf, compare_readout, other_step, summary
@@ -317,7 +317,8 @@ class RunPanel:
             check_s = time.perf_counter() - started - run_s
             if recorder is not None:  # the plan until Stitch: the best final sample, as Save writes it
                 recorder.log_outcome(history.frame_at(0))
-            self.loop.post(lambda: self._run_checked(history, passed, run_s, check_s))
+            kept = KeptRun(history, options, passed, run_s)
+            self.loop.post(lambda: self._run_checked(kept, context, check_s))
             if recorder is not None:
                 recorder.log_samples(history.frames)  # the per-sample entities, once per run, as Save writes them
                 recorder.flush()  # says now if the viewer went away during the run
@@ -357,14 +358,18 @@ class RunPanel:
         self._message(f"{self._run_summary(history, run_s)}; pybullet's exact check of the final samples is running.")
         self.loop.want()
 
-    def _run_checked(self, history: RunHistory, passed: np.ndarray, run_s: float, check_s: float) -> None:
+    def _run_checked(self, kept: KeptRun, context: Context, check_s: float) -> None:
+        """pybullet's verdict is in: the run is kept for comparison, and said, if it is still on show."""
+        if context is not self._context:  # another scene since: its runs are forgotten
+            return
+        self._shelf.add(kept)  # also when Run was pressed again before the verdict came
+        self.controls.set_compare_choices(self._shelf.labels(self._history))
+        history, passed, run_s = kept.history, kept.exact, kept.run_s
         if history is not self._history:
             return
         with self._lock:
             self._exact = passed
         self._busy = None
-        self._shelf.add(KeptRun(history, self._run_options, passed, run_s))
-        self.controls.set_compare_choices(self._shelf.labels(history))
         self._message(
             f"{self._run_summary(history, run_s)}; **{int(passed.sum())} of {passed.size} pass pybullet** (exact "
             f"check along the path, {check_s:.1f} s). **Stitch** next, or scrub the steps."
