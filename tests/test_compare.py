@@ -7,7 +7,16 @@ import numpy as np
 
 from gpd_viz.costs import PRESETS, Preset
 from gpd_viz.planners import Options
-from gpd_viz.viz.compare import KEPT_RUNS, NONE, KeptRun, RunShelf, compare_readout, other_step
+from gpd_viz.viz.compare import (
+    KEPT_RUNS,
+    KEPT_SAMPLE_STEPS,
+    NONE,
+    KeptRun,
+    RunShelf,
+    compare_readout,
+    other_step,
+    sample_steps,
+)
 from gpd_viz.viz.history import RunHistory, StepFrame
 
 
@@ -66,3 +75,20 @@ def test_the_readout_sets_the_two_runs_side_by_side():
             assert f"| min cost at t, {guide.name} | - | {4 * i + 1:g} |" in text
     assert "| final samples free (pybullet) | running | 3 / 4 |" in text
     assert "| time to the last step | running | 1.5 s |" in text
+
+
+def test_the_shelf_keeps_two_seven_guide_runs_of_32_samples_and_four_smaller_ones():
+    """Bounded in memory as well as in runs: a kept run's steps and frames grow with guides x samples x steps."""
+    seven = PRESETS[Preset.SEVEN_GUIDES]
+    shelf = RunShelf()
+    big = []
+    for number in range(1, 4):
+        history = Steps(number, guides=seven)
+        history.samples = 32
+        big.append(KeptRun(history, Options(samples=32, seed=number), np.ones((7, 32), bool), 5.0))
+        shelf.add(big[-1])
+    assert sample_steps(big[0].history) == 7 * 32 * 65 and KEPT_SAMPLE_STEPS == 2 * 7 * 32 * 65
+    assert shelf.find(big[0].history) is None and shelf.labels(None) == (NONE, big[2].label, big[1].label)
+    for number in range(4, 9):  # gpd x 4: the run bound holds
+        shelf.add(kept(number))
+    assert len(shelf.labels(None)) == 1 + KEPT_RUNS

@@ -1,12 +1,14 @@
 """Runs kept for comparison: the app's finished runs on the scene on show, and a readout of two side by side.
 
 Debugging compares runs: guidance scale 1 against 2, gpd against waypoint diffusion, seed 0 against seed 1. The
-run panel keeps the last :data:`KEPT_RUNS` finished runs of the scene on show (a scene switch forgets them: their
+run panel keeps the last finished runs of the scene on show (a scene switch forgets them: their
 paths belong to another problem). One of them can be drawn beside the run on show, at the same step t, in its
 own colour family, and :func:`compare_readout` sets the two against each other.
 
-A kept gpd-7g run of 32 samples holds about 44 MB (its steps and their drawing frames; docs/app.md), so the
-bound keeps a long session's memory bounded too.
+A kept run holds its steps and their drawing frames, about 3 kB per sample and step: a gpd x 32 run about
+6.4 MB, a gpd-7g x 32 run about 44 MB (docs/app.md). So the shelf is bounded in sample-steps as well as in
+runs: two gpd-7g x 32 runs (the one on show and one to compare it with), or four smaller ones, which keeps
+a long session's memory bounded too.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from ..planners import Options
 from .history import RunHistory, StepFrame
 
 KEPT_RUNS = 4
+KEPT_SAMPLE_STEPS = 2 * 7 * 32 * 65  # guides x samples x steps of the kept runs: two gpd-7g x 32 runs of T = 64
 NONE = "none"
 
 
@@ -29,6 +32,11 @@ def summary(history: RunHistory, options: Options) -> str:
         f"{history.planner}, seed {options.seed}, {options.samples} samples, scale {options.scale:g}, "
         f"T {len(history) - 1}"
     )
+
+
+def sample_steps(history: RunHistory) -> int:
+    """Guides x samples x steps: what a kept run's memory grows with."""
+    return len(history.guides) * history.samples * len(history)
 
 
 @dataclass(frozen=True)
@@ -45,13 +53,18 @@ class KeptRun:
 
 
 class RunShelf:
-    """The last :data:`KEPT_RUNS` finished runs, newest last."""
+    """The last finished runs, newest last, within :data:`KEPT_RUNS` and :data:`KEPT_SAMPLE_STEPS`."""
 
-    def __init__(self, size: int = KEPT_RUNS):
+    def __init__(self, size: int = KEPT_RUNS, sample_steps: int = KEPT_SAMPLE_STEPS):
         self._runs: deque[KeptRun] = deque(maxlen=size)
+        self._sample_steps = sample_steps
 
     def add(self, run: KeptRun) -> None:
+        """Keep ``run``, then forget the oldest runs while there are more than :data:`KEPT_RUNS` or more than
+        :data:`KEPT_SAMPLE_STEPS` in all (the newest is always kept)."""
         self._runs.append(run)
+        while len(self._runs) > 1 and sum(sample_steps(r.history) for r in self._runs) > self._sample_steps:
+            self._runs.popleft()
 
     def clear(self) -> None:
         self._runs.clear()

@@ -62,7 +62,7 @@ class Controls:
                 "Compare with",
                 (NONE,),
                 initial_value=NONE,
-                hint=f"one of the last {KEPT_RUNS} finished runs on this scene, drawn in teal at the same step",
+                hint=f"one of the last finished runs on this scene (up to {KEPT_RUNS}), drawn in teal at the same step",
             )
             self.compare_text = self._gui.add_markdown("Finish two runs to compare them.")
         with self._gui.add_folder("Stitching"):
