@@ -247,7 +247,7 @@ def page_runs(args) -> None:
     planner = PLANNERS[args.planner]
     options = Options(samples=args.samples)
     context = Context.build(load_scene(args.scene))
-    bare_s, page_s = [], []
+    bare_s, page_s, verdict_s = [], [], []
     app_args = ["--scene", str(args.scene), "--planner", args.planner, "--samples", str(args.samples)]
     with tempfile.TemporaryDirectory() as logs:
         with start_app(app_args, Path(logs), ROOT) as (url, _), chromium() as browser:
@@ -258,17 +258,29 @@ def page_runs(args) -> None:
                     pass
                 bare_s.append(time.perf_counter() - t0)
                 page_s.append(run_once(page, repeat + 1))
+                verdict_s.append(page_s[-1] + verdict_wait(page, repeat + 1))
                 said = page.get_by_text("done in").first.inner_text().split("done in")[1].split()[0]
                 print(
                     f"{'warm-up: ' if repeat == 0 else ''}bare {bare_s[-1]:.2f} s, page {page_s[-1]:.2f} s "
-                    f"(the server says done in {said} s)",
+                    f"(the server says done in {said} s), pybullet's verdict shown {verdict_s[-1]:.2f} s",
                     flush=True,
                 )
     bare, shown = statistics.median(bare_s[1:]), statistics.median(page_s[1:])
     print(
         f"{args.planner} x {args.samples} on {args.scene.name}: Run pressed to 'done in' shown, median {shown:.2f} s; "
-        f"bare planner (one thread) median {bare:.2f} s; ratio {shown / bare:.2f} ({args.runs} runs each)"
+        f"bare planner (one thread) median {bare:.2f} s; ratio {shown / bare:.2f} ({args.runs} runs each); "
+        f"pybullet's verdict shown, median {statistics.median(verdict_s[1:]):.2f} s"
     )
+
+
+def verdict_wait(page, number: int) -> float:
+    """Seconds from now until run ``number``'s message gives pybullet's verdict (it follows "done")."""
+    t0, message = time.perf_counter(), page.get_by_text(f"(run {number}) done in").first
+    while "pass pybullet" not in message.inner_text():
+        if time.perf_counter() - t0 > RUN_TIMEOUT:
+            raise TimeoutError(f"run {number}: no verdict within {RUN_TIMEOUT:.0f} s")
+        time.sleep(0.02)
+    return time.perf_counter() - t0
 
 
 def main() -> None:
