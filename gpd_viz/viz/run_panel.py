@@ -80,9 +80,7 @@ class RunPanel:
         self._context = None
         self._problem: str | None = None
         self._worker: Worker | None = None
-        self._busy: str | None = (
-            None  # "run", "check" (pybullet's verdict on a run) or "stitch" while that worker works
-        )
+        self._busy: str | None = None  # what the worker does: "run", "check" (pybullet on a run) or "stitch"
         self._stitch_waiting = False  # Stitch was pressed during the check: it starts once the verdict is in
         self._runs = 0  # runs started since the app started: the messages number them
         self._history: RunHistory | None = None
