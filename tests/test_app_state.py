@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 
 import numpy as np
@@ -98,9 +99,9 @@ def test_the_scene_dropdown_lists_the_scenes_for_the_robot_on_show(tmp_path):
     assert (sorted(panda), label) == (["broken.json", "dresser.json"], "dresser.json")
 
 
-def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_waits_for_it():
-    """The run's message comes as the planner ends, saying pybullet's check is running; Stitch pressed during
-    the check starts once the verdict is in, instead of being refused."""
+@contextlib.contextmanager
+def checking_run():
+    """The dresser's app with a gpd x 32 run whose planner has ended and whose pybullet check is running."""
     path = SCENES / "dresser.json"
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
@@ -108,6 +109,15 @@ def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_wai
         panel = app.run_panel
         panel.run(step_only=False)
         wait_until(lambda: "check of the final samples is running" in panel.controls.message.content, "the run's end")
+        yield panel
+    finally:
+        server.stop()
+
+
+def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_waits_for_it():
+    """The run's message comes as the planner ends, saying pybullet's check is running; Stitch pressed during
+    the check starts once the verdict is in, instead of being refused."""
+    with checking_run() as panel:
 
         def press_stitch() -> tuple[bool, str]:  # on the loop, so the check cannot end between the two
             checking = panel.exact is None
@@ -123,19 +133,11 @@ def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_wai
             "the stitching that waited for the verdict",
         )
         assert "**Stitching failed:**" not in panel.controls.message.content  # an error, not a verdict
-    finally:
-        server.stop()
 
 
 def test_a_run_replaced_before_its_verdict_is_still_kept_for_comparison():
     """Run pressed again while pybullet checks the last run: that run is kept, with its own options."""
-    path = SCENES / "dresser.json"
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    try:
-        app = App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=32), 64)
-        panel = app.run_panel
-        panel.run(step_only=False)
-        wait_until(lambda: "check of the final samples is running" in panel.controls.message.content, "run 1's end")
+    with checking_run() as panel:
 
         def run_again() -> bool:  # on the loop, so the check cannot end between the two
             checking = panel.exact is None
@@ -146,5 +148,3 @@ def test_a_run_replaced_before_its_verdict_is_still_kept_for_comparison():
         assert panel.loop.call(run_again), "run 1's check was over before Run was pressed again"
         wait_until(lambda: panel.history.number == 2 and panel.exact is not None, "run 2's verdict")
         assert panel.controls.compare.options[1:] == ("run 1: gpd, seed 0, 32 samples, scale 1, T 64",)
-    finally:
-        server.stop()

@@ -75,10 +75,15 @@ def rerun_picture(out: Path, logs: Path, scene: Path = DRESSER, name: str = "rer
     result = subprocess.run([*record, "--samples", "8", "--steps", "16"], cwd=ROOT, capture_output=True, text=True)
     if not rrd.exists():
         raise RuntimeError(f"no recording (exit status {result.returncode}): {result.stderr[-2000:]}")
+    viewer_picture(rrd, logs, out / name)
+
+
+def viewer_picture(rrd: Path, logs: Path, png: Path) -> None:
+    """``rrd`` in Rerun's web viewer, once its 3D view has settled, saved as ``png``."""
     with chromium(VIEWER_ARGS) as browser, web_viewer(rrd, logs / "rerun.log") as url:
         shot = settled_screenshot(browser, url)
-    Image.fromarray(shot).save(out / name, optimize=True)
-    print(f"wrote {out / name}")
+    Image.fromarray(shot).save(png, optimize=True)
+    print(f"wrote {png}")
 
 
 def steps_pictures(out: Path, logs: Path) -> None:
@@ -119,10 +124,7 @@ def compare_picture(out: Path, logs: Path) -> None:
         save_png(page.screenshot(), out / "app_compare.png")
         page.get_by_role("button", name="Save recording").click()  # as dresser.rrd and dresser_vs_run1.rrd
         page.get_by_text("shows the two side by side").wait_for(timeout=STITCH_TIMEOUT_MS)
-    with chromium(VIEWER_ARGS) as browser, web_viewer(recordings / "dresser_vs_run1.rrd", logs / "rerun.log") as url:
-        shot = settled_screenshot(browser, url)
-    Image.fromarray(shot).save(out / "rerun_pair.png", optimize=True)
-    print(f"wrote {out / 'rerun_pair.png'}")
+    viewer_picture(recordings / "dresser_vs_run1.rrd", logs, out / "rerun_pair.png")
 
 
 def iiwa_pictures(out: Path, logs: Path) -> None:

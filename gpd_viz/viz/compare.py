@@ -34,6 +34,11 @@ def summary(history: RunHistory, options: Options) -> str:
     )
 
 
+def run_label(history: RunHistory, options: Options) -> str:
+    """How a run is named where runs are set side by side (*Compare with*, a pair recording's views)."""
+    return f"run {history.number}: {summary(history, options)}"
+
+
 def sample_steps(history: RunHistory) -> int:
     """Guides x samples x steps: what a kept run's memory grows with."""
     return len(history.guides) * history.samples * len(history)
@@ -49,7 +54,7 @@ class KeptRun:
     @property
     def label(self) -> str:
         """How the *Compare with* dropdown names it."""
-        return f"run {self.history.number}: {summary(self.history, self.options)}"
+        return run_label(self.history, self.options)
 
 
 class RunShelf:

@@ -30,7 +30,7 @@ from ..costs import PRESETS, Guide
 from ..planners import PLANNERS, Context, Options, diffusion_steps, stitch_candidates, stitch_stream
 from ..stitching import StitchResult
 from ..validity import paths_pass
-from .compare import KeptRun, RunShelf, compare_readout, other_step, summary
+from .compare import KeptRun, RunShelf, compare_readout, other_step, run_label
 from .controls import Controls, bounded
 from .draw_loop import DrawLoop
 from .focus import NUMBER, PathJudge, focus_readout, pick
@@ -521,11 +521,7 @@ class RunPanel:
                 if other is not None:
                     runs = (
                         PairedRun(
-                            f"run_{history.number}",
-                            f"run {history.number}: {summary(history, options)}",
-                            history.guides,
-                            history.frames,
-                            trace,
+                            f"run_{history.number}", run_label(history, options), history.guides, history.frames, trace
                         ),
                         PairedRun(
                             f"run_{other.history.number}", other.label, other.history.guides, other.history.frames
