@@ -21,8 +21,9 @@ of scenes/validation:
 
 ``time`` times the UNets of the checkpoints named, in turns, and puts the figures in their entries: so the
 sizes' times compare on one machine at one moment. ``plot`` draws both rates against the number of training
-trajectories, one line per model size and data set (dashed: gpd with the shipped sampler), with 95 % Wilson
-intervals. Nothing here reads a benchmark set: the validation problems exist for choosing models.
+trajectories, one line per model size and data set (open markers: gpd with the shipped sampler), with 95 %
+Wilson intervals, and against model size. Nothing here reads a benchmark set: the validation problems
+exist for choosing models.
 """
 
 from __future__ import annotations
@@ -146,9 +147,14 @@ def read_results() -> list[dict]:
     return json.loads(RESULTS.read_text())["entries"] if RESULTS.exists() else []
 
 
+def write_results(entries: list[dict]) -> None:
+    RESULTS.write_text(json.dumps({"entries": entries}, indent=1) + "\n")
+
+
 def _same(entries: list[dict], path: Path, problems: list) -> list[dict]:
     """The entries of the checkpoint at ``path`` on these problems."""
-    return [e for e in entries if e["checkpoint"] == checkpoint_id(path) and e["problems"] == len(problems)]
+    name = checkpoint_id(path)  # hashes the file: once, not per entry
+    return [e for e in entries if e["checkpoint"] == name and e["problems"] == len(problems)]
 
 
 def plot(entries: list[dict], out: Path) -> None:
@@ -243,7 +249,7 @@ def main() -> None:
             # Read again before writing, so that evaluations running side by side keep each other's entries.
             entries = read_results()
             entries = [old for old in entries if old not in _same(entries, path, problems)] + [e]
-            RESULTS.write_text(json.dumps({"entries": entries}, indent=1) + "\n")  # after each: nothing lost
+            write_results(entries)  # after each: nothing lost
             print(
                 f"{path}: unguided {e['unguided_free']}/{e['unguided_samples']}, "
                 f"gpd {e['gpd_solved']}/{e['problems']} in {e['gpd_denoise_s']:.2f} s "
@@ -257,7 +263,7 @@ def main() -> None:
             if e["checkpoint"] in timed:
                 e["unet_ms_32"], e["unet_ms_224"] = timed[e["checkpoint"]]
                 e["unet_timed_with"] = sorted(timed)
-        RESULTS.write_text(json.dumps({"entries": entries}, indent=1) + "\n")
+        write_results(entries)
         for name, (a, b) in timed.items():
             print(f"{name}: UNet {a:.2f} / {b:.2f} ms per step at 32 / 224 samples")
     entries = read_results()
