@@ -8,6 +8,7 @@ import contextlib
 import json
 
 import numpy as np
+import pytest
 import viser
 
 from conftest import SCENES
@@ -100,32 +101,49 @@ def test_the_scene_dropdown_lists_the_scenes_for_the_robot_on_show(tmp_path):
 
 
 @contextlib.contextmanager
-def checking_run():
-    """The dresser's app with a gpd x 32 run whose planner has ended and whose pybullet check is running."""
+def dresser_panel():
+    """The run panel of the dresser's app, with gpd x 32 runs."""
     path = SCENES / "dresser.json"
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
-        app = App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=32), 64)
-        panel = app.run_panel
-        panel.run(step_only=False)
-        wait_until(lambda: "check of the final samples is running" in panel.controls.message.content, "the run's end")
-        yield panel
+        yield App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=32), 64).run_panel
     finally:
         server.stop()
+
+
+def press_during_check(panel, press, tries: int = 3) -> tuple[int, object]:
+    """Start runs until ``press`` gets onto the loop while pybullet checks the run's final samples; returns that
+    run's number and what ``press`` returned.
+
+    A busy loop may take a run's end and its verdict in one go (a draw can outlast the check), leaving no moment
+    to press in; the next run then gets its chance.
+    """
+    for _ in range(tries):
+        panel.run(step_only=False)
+        number = panel.history.number
+
+        def ended(number: int = number) -> bool:
+            return "check of the final samples is running" in panel.controls.message.content or (
+                panel.history.number == number and panel.exact is not None
+            )
+
+        wait_until(ended, f"run {number}'s end")
+        pressed = panel.loop.call(lambda: None if panel.exact is not None else (press(),))
+        if pressed is not None:
+            return number, pressed[0]
+    pytest.fail(f"pybullet's check of each of {tries} runs was over before the loop could take a press")
 
 
 def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_waits_for_it():
     """The run's message comes as the planner ends, saying pybullet's check is running; Stitch pressed during
     the check starts once the verdict is in, instead of being refused."""
-    with checking_run() as panel:
+    with dresser_panel() as panel:
 
-        def press_stitch() -> tuple[bool, str]:  # on the loop, so the check cannot end between the two
-            checking = panel.exact is None
+        def press_stitch() -> str:
             panel._stitch()
-            return checking, panel.controls.message.content
+            return panel.controls.message.content
 
-        checking, said = panel.loop.call(press_stitch)
-        assert checking, "pybullet's check was done before Stitch was pressed: a check of 32 paths takes longer"
+        _, said = press_during_check(panel, press_stitch)
         assert said == "**Stitch** starts once pybullet's check of the final samples is done."
         wait_until(lambda: panel.exact is not None, "pybullet's verdict")
         wait_until(
@@ -137,14 +155,12 @@ def test_a_run_is_done_before_pybullets_check_and_a_stitch_pressed_meanwhile_wai
 
 def test_a_run_replaced_before_its_verdict_is_still_kept_for_comparison():
     """Run pressed again while pybullet checks the last run: that run is kept, with its own options."""
-    with checking_run() as panel:
+    with dresser_panel() as panel:
 
-        def run_again() -> bool:  # on the loop, so the check cannot end between the two
-            checking = panel.exact is None
+        def run_again() -> None:
             panel.controls.seed.value = 1
             panel._run(step_only=False)
-            return checking
 
-        assert panel.loop.call(run_again), "run 1's check was over before Run was pressed again"
-        wait_until(lambda: panel.history.number == 2 and panel.exact is not None, "run 2's verdict")
-        assert panel.controls.compare.options[1:] == ("run 1: gpd, seed 0, 32 samples, scale 1, T 64",)
+        replaced, _ = press_during_check(panel, run_again)
+        wait_until(lambda: panel.history.number == replaced + 1 and panel.exact is not None, "the new run's verdict")
+        assert f"run {replaced}: gpd, seed 0, 32 samples, scale 1, T 64" in panel.controls.compare.options[1:]
