@@ -1,13 +1,13 @@
 """The prior's scaling curve: per trained prior, its unguided collision-free sample rate and gpd's success on
 the validation problems, and its UNet's time per step; then the plot docs/prior_scaling.png.
 
-    python experiments/prior_scaling.py evaluate CHECKPOINT [CHECKPOINT ...] [--per-family 10] [--samples 32]
+    python experiments/prior_scaling.py evaluate CHECKPOINT [CHECKPOINT ...] [--per-family 10] [--samples 32] [--again]
     python experiments/prior_scaling.py time CHECKPOINT [CHECKPOINT ...]
     python experiments/prior_scaling.py plot [--per-family 10]
 
 ``evaluate`` adds one entry per checkpoint to docs/prior_scaling.json (a checkpoint already there, by
 name and content, on the same problems, is skipped; one whose entry predates the shipped sampler's figure
-is evaluated again), on the first ``--per-family`` problems of each family
+is evaluated again, as is any with ``--again``), on the first ``--per-family`` problems of each family
 of scenes/validation:
 
 - **unguided**: the share of the prior's own samples (no guidance, seed k on problem k) that pybullet passes
@@ -22,8 +22,8 @@ of scenes/validation:
 ``time`` times the UNets of the checkpoints named, in turns, and puts the figures in their entries: so the
 sizes' times compare on one machine at one moment. ``plot`` draws both rates against the number of training
 trajectories, one line per model size and data set (open markers: gpd with the shipped sampler), with 95 %
-Wilson intervals, and against model size. Nothing here reads a benchmark set: the validation problems
-exist for choosing models.
+Wilson intervals, against model size, and against training steps for a model trained for longer. Nothing
+here reads a benchmark set: the validation problems exist for choosing models.
 """
 
 from __future__ import annotations
@@ -85,14 +85,14 @@ def evaluate(path: Path, problems: list, samples: int) -> dict:
     if config.space != Space.POLYNOMIAL:
         raise ValueError(f"{path}: a {config.space} model; the scaling curve is the polynomial prior's")
     schedule = cosine_schedule(config.T)
-    free = total = 0
+    free_by_set: dict[str, int] = defaultdict(int)
     for k, p in enumerate(tqdm(problems, desc=f"{path.name} unguided", unit="problem")):
         x = sample_prior(
             model, schedule, norm, samples, p.scene.start, p.scene.goal.joints, torch.Generator().manual_seed(k)
         )
         with ExactChecker(p.scene) as checker:
-            free += sum(checker.check_path(q).valid for q in decode(x.double(), config.space).numpy())
-        total += samples
+            free_by_set[p.set] += sum(checker.check_path(q).valid for q in decode(x.double(), config.space).numpy())
+    free, total = sum(free_by_set.values()), samples * len(problems)
     plain, shipped = gpd_runs(path, problems, PLAIN), gpd_runs(path, problems, SHIPPED)
     return {
         "checkpoint": checkpoint_id(path),
@@ -108,9 +108,12 @@ def evaluate(path: Path, problems: list, samples: int) -> dict:
         "problems": len(problems),
         "unguided_free": free,
         "unguided_samples": total,
-        "gpd_solved": plain[0],
+        "unguided_free_by_set": dict(free_by_set),  # of samples x that set's problems
+        "gpd_solved": sum(plain[0].values()),
+        "gpd_solved_by_set": plain[0],
         "gpd_denoise_s": plain[1],
-        "gpd_shipped_solved": shipped[0],
+        "gpd_shipped_solved": sum(shipped[0].values()),
+        "gpd_shipped_solved_by_set": shipped[0],
         "gpd_shipped_denoise_s": shipped[1],
         "gpd_shipped_levers": SHIPPED,
         "unet_ms_32": unet_milliseconds(model, 32),
@@ -131,16 +134,19 @@ def unet_side_by_side(paths: list[Path], rounds: int = 5) -> dict[str, tuple[flo
     return {name: (statistics.median(a), statistics.median(b)) for name, (a, b) in times.items()}
 
 
-def gpd_runs(path: Path, problems: list, levers: dict) -> tuple[int, float]:
-    """How many of ``problems`` gpd solves with the prior at ``path`` and the sampler's ``levers``, and its
-    median denoising time (CPU s, one thread)."""
+def gpd_runs(path: Path, problems: list, levers: dict) -> tuple[dict[str, int], float]:
+    """How many of ``problems`` gpd solves with the prior at ``path`` and the sampler's ``levers``, per problem
+    set, and its median denoising time (CPU s, one thread)."""
     options = Options(checkpoints={Space.POLYNOMIAL: path}, clock=Clock.CPU, **levers)
     planner = get_planner("gpd")
     records = []
     desc = f"{path.name} gpd {levers['late_updates']}/{levers['refine_steps']}"
     for k, p in enumerate(tqdm(problems, desc=desc, unit="problem")):
         records += run_problem(p, [planner], dataclasses.replace(options, seed=k))
-    return sum(r.success for r in records), statistics.median(r.time_denoise_s for r in records)
+    solved = {p.set: 0 for p in problems}
+    for p, r in zip(problems, records, strict=True):
+        solved[p.set] += r.success
+    return solved, statistics.median(r.time_denoise_s for r in records)
 
 
 def read_results() -> list[dict]:
@@ -158,31 +164,41 @@ def _same(entries: list[dict], path: Path, problems: list) -> list[dict]:
 
 
 def plot(entries: list[dict], out: Path) -> None:
-    """Top: both rates against data size, one line per model size and data set. Bottom: against model size,
-    at the most trajectories that more than one size was trained on."""
+    """Both rates against data size (one line per model size and data set, at the sweep's budget: each line's
+    fewest steps), against model size (at the most trajectories that more than one size was trained on) and
+    against training steps (one line per model trained for more than one budget on the same data)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5), constrained_layout=True)
+    fig, axes = plt.subplots(3, 2, figsize=(10, 11), constrained_layout=True)
     panels = (("unguided_free", "unguided samples collision-free (%)"), ("gpd_solved", "gpd success, validation (%)"))
-    lines = sorted({(e["parameters"], e["data"]) for e in entries})
-    sizes_at = defaultdict(set)  # (data set, trajectories) -> the model sizes trained on that many
+    runs = defaultdict(list)  # (size, data set, trajectories) -> its entries, one per training budget
     for e in entries:
+        runs[e["parameters"], e["data"], e["trajectories"]].append(e)
+    budget = [min(rows, key=_steps) for rows in runs.values()]
+    lines = sorted({(e["parameters"], e["data"]) for e in budget})
+    sizes_at = defaultdict(set)  # (data set, trajectories) -> the model sizes trained on that many
+    for e in budget:
         sizes_at[e["trajectories"], e["data"]].add(e["parameters"])
     sized = [key for key, sizes in sizes_at.items() if len(sizes) > 1]
-    for (hits, title), (by_data, by_size) in zip(panels, axes.T, strict=True):
+    longer = sorted(key for key, rows in runs.items() if len(rows) > 1)
+    for (hits, title), (by_data, by_size, by_steps) in zip(panels, axes.T, strict=True):
         for (size, data), color in zip(lines, COLORS):
-            rows = sorted((e for e in entries if (e["parameters"], e["data"]) == (size, data)), key=_trajectories)
+            rows = sorted((e for e in budget if (e["parameters"], e["data"]) == (size, data)), key=_trajectories)
             _curve(by_data, rows, _trajectories, hits, color, f"{size / 1e3:.0f} k parameters, {data}")
         if sized:
             n, data = max(sized)
-            rows = sorted((e for e in entries if (e["trajectories"], e["data"]) == (n, data)), key=_parameters)
+            rows = sorted((e for e in budget if (e["trajectories"], e["data"]) == (n, data)), key=_parameters)
             _curve(by_size, rows, _parameters, hits, "k", f"{n / 1e3:.0f} k trajectories, {data}")
+        for (size, data, n), color in zip(longer, COLORS):
+            label = f"{size / 1e3:.0f} k parameters, {n / 1e3:.0f} k {data}"
+            _curve(by_steps, sorted(runs[size, data, n], key=_steps), _steps, hits, color, label)
         by_data.set_xlabel("training trajectories (thousands)")
         by_size.set_xlabel("parameters (thousands)")
-        for ax in (by_data, by_size):
+        by_steps.set_xlabel("training steps (thousands)")
+        for ax in (by_data, by_size, by_steps):
             ax.set_title(title)
             ax.set_xscale("log")
             ticks = sorted({round(x) for line in ax.get_lines() for x in line.get_xdata()})
@@ -205,6 +221,10 @@ def _trajectories(e: dict) -> float:
 
 def _parameters(e: dict) -> float:
     return e["parameters"] / 1e3
+
+
+def _steps(e: dict) -> float:
+    return e["steps"] / 1e3
 
 
 def _curve(ax, rows: list[dict], x_of, hits: str, color: str, label: str) -> None:
@@ -232,6 +252,7 @@ def main() -> None:
     ev = commands.add_parser("evaluate")
     ev.add_argument("checkpoints", nargs="+", type=Path)
     ev.add_argument("--samples", type=int, default=32)
+    ev.add_argument("--again", action="store_true", help="evaluate a checkpoint already in the results again")
     ti = commands.add_parser("time", help="time the UNets of these checkpoints in turns, into their entries")
     ti.add_argument("checkpoints", nargs="+", type=Path)
     pl = commands.add_parser("plot")
@@ -242,7 +263,8 @@ def main() -> None:
     problems = validation_problems(args.per_family)
     if args.command == "evaluate":
         for path in args.checkpoints:
-            if any(e.get("gpd_shipped_levers") == SHIPPED for e in _same(read_results(), path, problems)):
+            done = any(e.get("gpd_shipped_levers") == SHIPPED for e in _same(read_results(), path, problems))
+            if done and not args.again:
                 print(f"{path}: already in {RESULTS} on these {len(problems)} problems")
                 continue
             e = evaluate(path, problems, args.samples)
