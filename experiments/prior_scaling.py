@@ -86,12 +86,15 @@ def evaluate(path: Path, problems: list, samples: int) -> dict:
         raise ValueError(f"{path}: a {config.space} model; the scaling curve is the polynomial prior's")
     schedule = cosine_schedule(config.T)
     free_by_set: dict[str, int] = defaultdict(int)
+    any_free_by_set: dict[str, int] = defaultdict(int)  # problems with a free sample: what pd can find at best
     for k, p in enumerate(tqdm(problems, desc=f"{path.name} unguided", unit="problem")):
         x = sample_prior(
             model, schedule, norm, samples, p.scene.start, p.scene.goal.joints, torch.Generator().manual_seed(k)
         )
         with ExactChecker(p.scene) as checker:
-            free_by_set[p.set] += sum(checker.check_path(q).valid for q in decode(x.double(), config.space).numpy())
+            free = sum(checker.check_path(q).valid for q in decode(x.double(), config.space).numpy())
+        free_by_set[p.set] += free
+        any_free_by_set[p.set] += free > 0
     free, total = sum(free_by_set.values()), samples * len(problems)
     plain, shipped = gpd_runs(path, problems, PLAIN), gpd_runs(path, problems, SHIPPED)
     return {
@@ -109,6 +112,7 @@ def evaluate(path: Path, problems: list, samples: int) -> dict:
         "unguided_free": free,
         "unguided_samples": total,
         "unguided_free_by_set": dict(free_by_set),  # of samples x that set's problems
+        "unguided_any_free_by_set": dict(any_free_by_set),  # of that set's problems
         "gpd_solved": sum(plain[0].values()),
         "gpd_solved_by_set": plain[0],
         "gpd_denoise_s": plain[1],
