@@ -107,6 +107,7 @@ def test_a_run_is_freed_once_it_leaves_the_kept_runs():
     finally:
         server.stop()
     assert torch.is_tensor(panel.history.steps[-1].q)
+    app.close()
 
 
 @pytest.mark.skipif(_malloc_trim() is None, reason="the C library is not glibc")

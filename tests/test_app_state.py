@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import threading
 
 import numpy as np
 import pytest
@@ -105,9 +106,11 @@ def dresser_panel():
     """The run panel of the dresser's app, with gpd x 32 runs."""
     path = SCENES / "dresser.json"
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    app = App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=32), 64)
     try:
-        yield App(server, {path.name: path}, path.name, prepare(load_scene(path)), Options(samples=32), 64).run_panel
+        yield app.run_panel
     finally:
+        app.close()
         server.stop()
 
 
@@ -164,3 +167,14 @@ def test_a_run_replaced_before_its_verdict_is_still_kept_for_comparison():
         replaced, _ = press_during_check(panel, run_again)
         wait_until(lambda: panel.history.number == replaced + 1 and panel.exact is not None, "the new run's verdict")
         assert f"run {replaced}: gpd, seed 0, 32 samples, scale 1, T 64" in panel.controls.compare.options[1:]
+
+
+def test_closing_the_app_waits_for_its_background_work():
+    """Closed right after a run's verdict (the app's Ctrl-C), while frames are still made behind the run, the
+    app returns once its worker and frame threads are done: a process that ends while they compute in torch
+    is aborted at its exit."""
+    with dresser_panel() as panel:
+        panel.run(step_only=False)
+        wait_until(lambda: panel.exact is not None, "the run's verdict")
+        panel.close()
+        assert [t.name for t in threading.enumerate() if t.name in ("gpd-worker", "gpd-frames")] == []

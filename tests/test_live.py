@@ -228,6 +228,7 @@ def served():
         time.sleep(1)
         for _ in range(2):
             app.run_panel.loop.call(lambda: None)
+        app.close()
     finally:
         server.stop()
         threading.excepthook = previous

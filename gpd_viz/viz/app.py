@@ -194,6 +194,10 @@ class App:
     def scene_view(self) -> SceneView:
         return self._view
 
+    def close(self) -> None:
+        """Stop what the app computes in the background (:meth:`RunPanel.close`) before the process ends."""
+        self.run_panel.close()
+
     def select(self, label: str) -> None:
         """Show the scene behind a dropdown label, or the reason it cannot be shown; returns once shown."""
         choice = self._choices[label]
@@ -341,6 +345,7 @@ def main(
     except KeyboardInterrupt:
         pass
     finally:
+        app.close()
         server.stop()
     return 0
 

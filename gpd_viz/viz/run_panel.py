@@ -80,6 +80,7 @@ class RunPanel:
         self._context = None
         self._problem: str | None = None
         self._worker: Worker | None = None
+        self._frames: threading.Thread | None = None  # makes the frames a live run did not draw
         self._busy: str | None = None  # what the worker does: "run", "check" (pybullet on a run) or "stitch"
         self._stitch_waiting = False  # Stitch was pressed during the check: it starts once the verdict is in
         self._runs = 0  # runs started since the app started: the messages number them
@@ -181,6 +182,14 @@ class RunPanel:
     def save(self) -> None:
         self.loop.call(self._save)
 
+    def close(self) -> None:
+        """Stop the run or the stitching and the frames made behind a run, and wait for them, and for the
+        recording to close: a process that ends while torch computes on another thread is aborted."""
+        self.loop.call(self._close)
+        frames = self._frames
+        if frames is not None:
+            frames.join(timeout=60)
+
     def chosen_path(self) -> np.ndarray | None:
         """The stitched path if there is one, else the best sample of the step on show."""
         with self._lock:
@@ -221,6 +230,17 @@ class RunPanel:
         self.controls.plot_focus(None)
         # a plain file name: Save writes it inside the recordings folder
         self.controls.record_path.value = f"{entity_name(Path(prepared.scene.source or 'scene').stem)}.rrd"
+
+    def _close(self) -> None:
+        self.loop.stop_animation()
+        self._stop_worker()
+        if self._recorder is not None:
+            self._recorder.close()
+            self._recorder = None
+        with self._lock:
+            self._history, self._trace = None, None  # _make_frames stops at its next frame
+        if self._judge is not None:
+            self._judge.close()
 
     def _stop_worker(self) -> None:
         if self._worker is not None:
@@ -321,7 +341,8 @@ class RunPanel:
                 recorder.log_samples(history.frames)  # the per-sample entities, once per run, as Save writes them
                 recorder.flush()  # says now if the viewer went away during the run
             give_back_freed_memory()  # the run's scratch, and the run before it, which this one replaced
-            threading.Thread(target=self._make_frames, args=(history,), daemon=True, name="gpd-frames").start()
+            self._frames = threading.Thread(target=self._make_frames, args=(history,), daemon=True, name="gpd-frames")
+            self._frames.start()
 
         worker = Worker(
             lambda: diffusion_steps(PLANNERS[name], context, options, guides),

@@ -104,5 +104,6 @@ def test_an_earlier_run_is_drawn_beside_the_one_on_show_at_the_same_step(browser
         page.get_by_text("No run yet").wait_for()
         assert controls.compare.options == (NONE,) and not best.visible
         page.close()
+        app.close()
     finally:
         server.stop()

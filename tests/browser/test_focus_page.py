@@ -37,6 +37,7 @@ def served():
     options = Options(samples=SAMPLES, steps=STEPS)
     app = App(server, {scene.name: scene}, scene.name, prepare(load_scene(scene)), options, 64, "gpd-7g")
     yield app, f"http://127.0.0.1:{port}"
+    app.close()
     server.stop()
 
 

@@ -35,6 +35,7 @@ def served(tmp_path_factory):
         recordings_dir=folder,
     )  # fmt: skip
     yield app, f"http://127.0.0.1:{port}", folder
+    app.close()
     server.stop()
 
 

@@ -77,6 +77,7 @@ def served(scenes):
     app = App(server, choices, "dresser.json", prepared, Options(samples=SAMPLES), 64)
     senders = Senders(server)
     yield app, f"http://127.0.0.1:{port}", senders
+    app.close()
     server.stop()
 
 
