@@ -166,7 +166,8 @@ def test_a_run_replaced_before_its_verdict_is_still_kept_for_comparison():
 
         replaced, _ = press_during_check(panel, run_again)
         wait_until(lambda: panel.history.number == replaced + 1 and panel.exact is not None, "the new run's verdict")
-        assert f"run {replaced}: gpd, seed 0, 32 samples, scale 1, T 64" in panel.controls.compare.options[1:]
+        kept = tuple(f"run {n}: gpd, seed 0, 32 samples, scale 1, T 64" for n in range(replaced, 0, -1))
+        assert panel.controls.compare.options[1:] == kept  # with any runs that gave no moment to press in
 
 
 def test_closing_the_app_waits_for_its_background_work():

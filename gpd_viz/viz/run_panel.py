@@ -234,9 +234,7 @@ class RunPanel:
     def _close(self) -> None:
         self.loop.stop_animation()
         self._stop_worker()
-        if self._recorder is not None:
-            self._recorder.close()
-            self._recorder = None
+        self._close_recording(wait=True)
         with self._lock:
             self._history, self._trace = None, None  # _make_frames stops at its next frame
         if self._judge is not None:
@@ -249,10 +247,13 @@ class RunPanel:
             self._worker = None
         self._busy, self._stitch_waiting = None, False
 
-    def _close_recording(self) -> None:
-        # Off the loop: closing waits seconds for a viewer that went away.
+    def _close_recording(self, wait: bool = False) -> None:
+        # Off the loop unless waited for: closing waits seconds for a viewer that went away.
         if self._recorder is not None:
-            threading.Thread(target=self._recorder.close, daemon=True, name="gpd-rerun-close").start()
+            if wait:
+                self._recorder.close()
+            else:
+                threading.Thread(target=self._recorder.close, daemon=True, name="gpd-rerun-close").start()
             self._recorder = None
 
     # ------------------------------------------------------------------ run, step (on the loop)
