@@ -18,6 +18,7 @@ import math
 import os
 import shlex
 import time
+import typing
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -544,6 +545,24 @@ def format_replays(records: list[Record], limit: int = 20) -> str:
 
 
 RECORD_FIELDS = tuple(f.name for f in dataclasses.fields(Record))
+# Each field's type, from Record's annotations: what the tables and plots take (a median, a sum of successes).
+_RECORD_TYPES = typing.get_type_hints(Record)
+_TYPE_NAMES = {bool: "true or false", int: "a whole number", float: "a finite number", str: "a string"}
+
+
+def _field_is_wrong(value: object, hint: object) -> str | None:
+    """None where a record field's value fits its annotation, else what it must be (for the message)."""
+    kinds = typing.get_args(hint) or (hint,)
+    nullable = type(None) in kinds
+    (kind,) = (k for k in kinds if k is not type(None))
+    if value is None:
+        right = nullable
+    elif kind in (bool, str):
+        right = isinstance(value, kind)
+    else:  # a number: never a boolean (which Python counts as one), and finite
+        number = isinstance(value, int if kind is int else (int, float)) and not isinstance(value, bool)
+        right = number and math.isfinite(value)
+    return None if right else _TYPE_NAMES[kind] + (" or null" if nullable else "")
 
 
 def read_run(path) -> tuple[list[Record], dict | None]:
@@ -552,7 +571,7 @@ def read_run(path) -> tuple[list[Record], dict | None]:
     ValueError, naming the file and what is wrong, for a file that is not one; OSError if it cannot be read."""
     try:
         data = json.loads(Path(path).read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:  # RecursionError: nested too deeply
         raise ValueError(f"{path}: not JSON ({e})") from None
     if not isinstance(data, dict) or not isinstance(data.get("records"), list):
         raise ValueError(f"{path}: not a bench --json file (an object whose 'records' is a list)")
@@ -562,6 +581,9 @@ def read_run(path) -> tuple[list[Record], dict | None]:
             wrong = [f"without {f!r}" for f in RECORD_FIELDS if f not in fields]
             wrong += [f"with unknown {f!r}" for f in sorted(fields - set(RECORD_FIELDS))]
             raise ValueError(f"{path}: record {i} is not a bench record ({', '.join(wrong) or 'not an object'})")
+        for name, hint in _RECORD_TYPES.items():
+            if wanted := _field_is_wrong(r[name], hint):
+                raise ValueError(f"{path}: record {i}: {name} must be {wanted}, got {json.dumps(r[name])[:40]}")
     options = data.get("options")
     if isinstance(options, dict):  # a file written before the sampler's levers ran with these
         options = {**LEVERS_UNNAMED, **options}

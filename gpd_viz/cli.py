@@ -26,18 +26,23 @@ def _check(args: argparse.Namespace) -> int:
 
     from .collision import ExactChecker
     from .importers import load_problems
+    from .scene import SceneError
     from .validity import check_problem
 
     errors: list = []
     problems = [p for path in args.paths for p in load_problems(path, errors)]
     for e in errors:
-        print(f"error: {e}")
+        print(f"error: {e}", file=sys.stderr)
     counts: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     invalid: list[str] = []
     for problem in tqdm(problems, desc="checking", unit="problem", disable=args.quiet or None, file=sys.stderr):
-        with ExactChecker(problem.scene) as checker:
-            report = check_problem(problem.scene, checker)
         counts[problem.set][1] += 1
+        try:
+            with ExactChecker(problem.scene) as checker:
+                report = check_problem(problem.scene, checker)
+        except SceneError as e:  # a field only the robot can judge (a link name): this problem is not valid
+            tqdm.write(f"error: {e}", file=sys.stderr)
+            continue
         if report.valid:
             counts[problem.set][0] += 1
         else:
@@ -56,6 +61,7 @@ def _check(args: argparse.Namespace) -> int:
 
 def _datagen(args: argparse.Namespace) -> int:
     from .data.generate import GenConfig, run
+    from .robot_card import load_card
 
     try:
         config = GenConfig(
@@ -69,9 +75,11 @@ def _datagen(args: argparse.Namespace) -> int:
             clock=args.clock,
             robot=args.robot,
         )
+        if args.robot is not None:
+            load_card(args.robot)  # a missing or broken robot folder stops the command before --out is made
         t0 = time.perf_counter()
         summary = run(config, args.out, args.workers, args.ray_address, progress=not args.quiet)
-    except ValueError as e:
+    except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     seconds = time.perf_counter() - t0
@@ -163,16 +171,20 @@ def _testset(args: argparse.Namespace) -> int:
     from .data.scenegen import ALL_FAMILIES
     from .data.testset import TEST_SEED_BASE, VALIDATION_SEED_BASE, make_test_set
     from .ompl_planner import PLANNERS as OMPL_PLANNERS
+    from .robot_card import load_card
+    from .writable import check_writable
 
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
     unknown = [f for f in families if f not in ALL_FAMILIES]
     problem = (
-        f"unknown family {', '.join(unknown)}; choose from {', '.join(ALL_FAMILIES)}"
+        f"--families {args.families!r} names no family; choose from {', '.join(ALL_FAMILIES)}"
+        if not families
+        else f"unknown family {', '.join(unknown)}; choose from {', '.join(ALL_FAMILIES)}"
         if unknown
         else "--per-family must be positive"
         if args.per_family <= 0
-        else "--time-limit must be positive"
-        if args.time_limit <= 0
+        else f"--time-limit must be positive, got {args.time_limit}"
+        if not args.time_limit > 0  # not <= 0, which NaN passes
         else f"unknown --planner {args.planner!r}; choose from {', '.join(OMPL_PLANNERS)}"
         if args.planner not in OMPL_PLANNERS
         else None
@@ -180,26 +192,47 @@ def _testset(args: argparse.Namespace) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return EXIT_USAGE
-    solvable = make_test_set(
-        args.out,
-        args.per_family,
-        families,
-        args.time_limit,
-        progress=not args.quiet,
-        planner=args.planner,
-        solvable_only=args.solvable_only,
-        clock=args.clock,
-        seed_base=VALIDATION_SEED_BASE if args.validation else TEST_SEED_BASE,
-        robot=args.robot,
-    )
+    out = Path(args.out)
+    try:
+        if args.robot is not None:
+            load_card(args.robot)  # a missing or broken robot folder stops the command before anything is written
+        check_writable(out, "--out", folder=True)  # now, rather than after planning the first problem
+        solvable = make_test_set(
+            out,
+            args.per_family,
+            families,
+            args.time_limit,
+            progress=not args.quiet,
+            planner=args.planner,
+            solvable_only=args.solvable_only,
+            clock=args.clock,
+            seed_base=VALIDATION_SEED_BASE if args.validation else TEST_SEED_BASE,
+            robot=args.robot,
+        )
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     for family in families:
         print(f"{family}: {solvable.get(family, 0)}/{args.per_family} known solvable")
     return EXIT_OK
 
 
-def _bench_setup(args: argparse.Namespace) -> tuple[list, Options]:
-    """The planners and options of a bench run; ValueError or FileNotFoundError for bad ones."""
-    from .planners import SAMPLER_FLAGS, Options, checkpoint_paths, get_planner, load_model
+def _bench_setup(args: argparse.Namespace) -> tuple[list, Options, list]:
+    """The planners, options and problems of a bench run, checked before its first plan: ValueError or
+    FileNotFoundError for bad ones."""
+    import math
+
+    from .diffusion.train import resolve_device
+    from .planners import (
+        SAMPLER_FLAGS,
+        Context,
+        Options,
+        ProblemError,
+        checkpoint_paths,
+        diffusion_steps,
+        get_planner,
+        load_model,
+    )
 
     planners = [get_planner(n.strip()) for n in args.planners.split(",") if n.strip()]
     if not planners:
@@ -209,37 +242,55 @@ def _bench_setup(args: argparse.Namespace) -> tuple[list, Options]:
         ("--samples", args.samples),
         ("--workers", args.workers),
         ("--steps", args.steps),
+        ("--rrt-time", args.rrt_time),
         ("--plan-timeout", args.plan_timeout),
     ):
-        if value is not None and value <= 0:
-            raise ValueError(f"{flag} must be positive, got {value}")
+        if value is not None and not 0 < value < math.inf:  # nan compares false, so it is refused too
+            raise ValueError(f"{flag} must be positive and finite, got {value}")
     options = Options(
         samples=args.samples,
         seed=args.seed,
         rrt_time=args.rrt_time,
-        device=args.device,
+        device=str(resolve_device(args.device, None)),  # train's check: a device torch does not know or this machine lacks
         checkpoints=checkpoint_paths(args.checkpoint, args.waypoint_checkpoint),
         steps=args.steps,
         clock=args.clock,
         **{name: getattr(args, name) for _, name, _, _ in SAMPLER_FLAGS},
     )
-    for space in dict.fromkeys(p.space for p in planners if p.space):
-        model = load_model(space, options)  # a missing or wrong checkpoint stops the run before it starts
+    problems = _bench_problems(args)
+    diffusion = {p.space: p for p in planners if p.space}  # one planner per model
+    for space in diffusion:
+        # a missing or wrong checkpoint stops the run before it starts
+        model = load_model(space, options, problems[0].scene.robot)
         if args.steps is not None and args.steps > len(model.schedule.betas):
             raise ValueError(
                 f"--steps {args.steps}: more than the {space} model's {len(model.schedule.betas)} diffusion steps"
             )
-    return planners, options
+    for problem in problems if diffusion else ():
+        try:
+            context = Context.build(problem.scene, options.device, options.seed)
+        except ProblemError:  # its plans are recorded as an invalid problem's; the next problem will do
+            continue
+        with context:  # diffusion_steps checks the prior against the robot's joints, as each plan would
+            for planner in diffusion.values():
+                diffusion_steps(planner, context, options)
+        break
+    return planners, options, problems
 
 
 def _bench_problems(args: argparse.Namespace) -> list:
-    """The problems of ``--problems``, at most ``--limit`` per set; what cannot be read is printed."""
+    """The problems of ``--problems``, at most ``--limit`` per set, all for one robot. ValueError naming every file
+    that cannot be read: a run without them would leave them out of its tables."""
+    from .bench import one_robot
     from .importers import first_of_each_set, load_problems
 
     errors: list = []
     problems = [p for path in args.problems for p in first_of_each_set(load_problems(path, errors), args.limit)]
-    for e in errors:
-        print(f"error: {e}", file=sys.stderr)
+    if errors:
+        raise ValueError("; ".join(map(str, errors)))
+    if not problems:
+        raise ValueError("no problems to run")
+    one_robot(problems)
     return problems
 
 
@@ -251,7 +302,6 @@ def _bench(args: argparse.Namespace) -> int:
         format_replays,
         format_tables,
         make_tasks,
-        one_robot,
         resume_run,
         run_options,
         run_tasks,
@@ -260,19 +310,10 @@ def _bench(args: argparse.Namespace) -> int:
 
     out = Path(args.json) if args.json else None
     try:
-        planners, options = _bench_setup(args)
+        planners, options, problems = _bench_setup(args)
         settings = run_options(options)
         records = [] if out is None else resume_run(out, settings)  # resume: run only what the file lacks
     except (ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_USAGE
-    problems = _bench_problems(args)
-    if not problems:
-        print("error: no problems to run", file=sys.stderr)
-        return EXIT_USAGE
-    try:
-        one_robot(problems)
-    except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     tasks = make_tasks(problems, [p.name for p in planners], args.seed, (r.key for r in records))
@@ -435,7 +476,7 @@ def _add_bench(commands) -> None:
     )
     bench.add_argument("--checkpoint", default=None, help="polynomial checkpoint (default: the shipped one)")
     bench.add_argument("--waypoint-checkpoint", default=None, help="waypoint checkpoint (default: the shipped one)")
-    bench.add_argument("--device", default="cpu")
+    bench.add_argument("--device", default="cpu", help="cpu (default), cuda, cuda:N, or auto: CUDA when available")
     bench.add_argument(
         "--steps",
         type=int,

@@ -29,6 +29,7 @@ from .scene import (
     Scene,
     SceneError,
     Sphere,
+    _kind,
     _Reader,
     load_scene,
     read_text,
@@ -113,6 +114,9 @@ def _moveit_obstacles(r: _Reader, scene: Any) -> list[Obstacle]:
             frame = _moveit_pose(r, obj["pose"], f"{path}.pose")
         primitives = r.get(obj, "primitives", path, required=False, default=[]) or []
         poses = r.get(obj, "primitive_poses", path, required=False, default=[]) or []
+        for key, value in (("primitives", primitives), ("primitive_poses", poses)):
+            if not isinstance(value, list):
+                raise r.fail(f"{path}.{key}", f"must be a list, got {_kind(value)}")
         if len(primitives) != len(poses):
             raise r.fail(path, f"{len(primitives)} primitives but {len(poses)} primitive_poses")
         if obj.get("meshes"):
@@ -174,6 +178,8 @@ def load_moveit(scene_path: str | Path, request_path: str | Path, name: str | No
     if not isinstance(request, dict):
         raise rr.fail("", "a MoveIt MotionPlanRequest must be a mapping")
     js = _get_path(rr, request, ("start_state", "joint_state"))
+    if not isinstance(js, dict):
+        raise rr.fail("start_state.joint_state", f"must be an object with 'name' and 'position', got {_kind(js)}")
     joints = _named_joints(rr, js.get("name"), js.get("position"), "start_state.joint_state")
     missing = [j for j in ARM_JOINTS if j not in joints]
     if missing:
@@ -188,6 +194,8 @@ def load_moveit(scene_path: str | Path, request_path: str | Path, name: str | No
     jc = rr.get(constraints[0], "joint_constraints", "goal_constraints[0]", required=False, default=None)
     if not jc:
         raise rr.fail("goal_constraints[0].joint_constraints", "only joint-space goals are supported; none given")
+    if not isinstance(jc, list):
+        raise rr.fail("goal_constraints[0].joint_constraints", f"must be a list, got {_kind(jc)}")
     goal = {}
     for i, c in enumerate(jc):
         path = f"goal_constraints[0].joint_constraints[{i}]"
@@ -217,6 +225,8 @@ def _pose_xyz_wxyz(r: _Reader, value: Any, path: str):
 def _robometrics_scene(r: _Reader, data: Any, path: str, name: str) -> Scene:
     obstacles: list[Obstacle] = []
     obs = r.get(data, "obstacles", path, required=False, default={}) or {}
+    if not isinstance(obs, dict):
+        raise r.fail(f"{path}.obstacles", f"must be a mapping of obstacle kinds, got {_kind(obs)}")
     for kind, items in obs.items():
         if not isinstance(items, dict):
             raise r.fail(f"{path}.obstacles.{kind}", "must be a mapping of named obstacles")
@@ -239,15 +249,15 @@ def _robometrics_scene(r: _Reader, data: Any, path: str, name: str) -> Scene:
                 )
     start = r.vector(r.get(data, "start", path), ARM_DOF, f"{path}.start")
     pose = r.get(data, "goal_pose", path)
+    goal_ik = r.get(data, "goal_ik", path, required=False, default=[]) or []
+    if not isinstance(goal_ik, list):
+        raise r.fail(f"{path}.goal_ik", f"must be a list of joint vectors, got {_kind(goal_ik)}")
     q_wxyz = r.vector(r.get(pose, "quaternion_wxyz", f"{path}.goal_pose"), 4, f"{path}.goal_pose.quaternion_wxyz")
     goal = PoseGoal(
         position=r.vector(r.get(pose, "position_xyz", f"{path}.goal_pose"), 3, f"{path}.goal_pose.position_xyz"),  # type: ignore[arg-type]
         quaternion_xyzw=r.quaternion([*q_wxyz[1:], q_wxyz[0]], f"{path}.goal_pose.quaternion_wxyz"),
         link=r.string(pose.get("frame", "panda_hand"), f"{path}.goal_pose.frame"),
-        candidates=tuple(
-            r.vector(c, ARM_DOF, f"{path}.goal_ik[{i}]")
-            for i, c in enumerate(r.get(data, "goal_ik", path, required=False, default=[]) or [])
-        ),
+        candidates=tuple(r.vector(c, ARM_DOF, f"{path}.goal_ik[{i}]") for i, c in enumerate(goal_ik)),
     )
     return Scene(name, tuple(obstacles), start, goal, RobotSetup(), r.source)
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .exit_codes import EXIT_OK, EXIT_USAGE
+from .writable import check_writable
 
 if TYPE_CHECKING:  # the bench and planners import torch: the command line imports this module at start
     from .bench import Record
@@ -31,6 +32,13 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def png_path(out: Path, flag: str) -> Path:
+    """The file a plot for ``out`` goes to: ``out``, with ``.png`` added to a name without a suffix as matplotlib
+    would add it; ValueError for a folder."""
+    check_writable(out, flag, example="plot.png")
+    return out if out.suffix else out.with_suffix(".png")
 
 
 def planner_colour(planner: str) -> str | None:
@@ -84,13 +92,14 @@ def run(args: argparse.Namespace) -> int:
     from .bench import read_run
 
     try:
+        out = png_path(args.out, "--out")
         runs = [read_run(path) for path in args.records]
         clocks = {(options or {}).get("clock", "wall") for _, options in runs}
         if len(clocks) > 1:
             raise ValueError("the files ran on different clocks (bench --clock); plot them apart")
-        plot_anytime([r for records, _ in runs for r in records], args.out, args.title, clocks.pop())
+        plot_anytime([r for records, _ in runs for r in records], out, args.title, clocks.pop())
     except (OSError, ValueError, ImportError) as e:  # a file's error names it
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return EXIT_OK

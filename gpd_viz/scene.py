@@ -20,6 +20,7 @@ from typing import Any
 FORMAT = "gpd_viz.scene/1"
 ARM_DOF = 7
 DEFAULT_FINGER_OPENING = 0.04  # per finger joint: the URDF's upper limit, hand fully open
+MAX_FINGER_OPENING = 0.1  # per finger joint: the most a scene may ask for (from 0)
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")  # held at the finger opening
 
 Vec3 = tuple[float, float, float]
@@ -300,8 +301,8 @@ def scene_from_dict(data: Any, source: str = "<memory>", name: str | None = None
         ready = prepared.ready
     dof = ARM_DOF if urdf is None else None  # another robot's joint count is its URDF's
     opening = r.number(robot_obj.get("finger_opening", DEFAULT_FINGER_OPENING), "robot.finger_opening")
-    if not 0.0 <= opening <= 0.1:
-        raise r.fail("robot.finger_opening", f"must be within [0, 0.1] m per finger, got {opening}")
+    if not 0.0 <= opening <= MAX_FINGER_OPENING:
+        raise r.fail("robot.finger_opening", f"must be within [0, {MAX_FINGER_OPENING}] m per finger, got {opening}")
 
     attached_obj = robot_obj.get("attached", [])
     if not isinstance(attached_obj, list):
@@ -355,6 +356,8 @@ def load_scene(path: str | Path) -> Scene:
         data = json.loads(text)
     except json.JSONDecodeError as e:
         raise SceneError(str(path), "", f"invalid JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+    except RecursionError:  # the parser recurses once a nested list or object
+        raise SceneError(str(path), "", "invalid JSON: nested too deeply") from None
     return scene_from_dict(data, source=str(path))
 
 

@@ -72,7 +72,7 @@ def bench_command(args: argparse.Namespace, value: int, out: Path) -> list[str]:
         f"--{args.param}",
         str(value),
         "-q",
-        *(["--limit", str(args.limit)] if args.limit else []),
+        *(["--limit", str(args.limit)] if args.limit is not None else []),  # bench refuses a bad one
     ]
 
 
@@ -117,7 +117,13 @@ def plot_sweep(param: str, values: list[int], runs: list[list], out: Path, title
 
 def run(args: argparse.Namespace) -> int:
     from .bench import read_records
+    from .plots import png_path
 
+    try:
+        png = png_path(args.png, "--png")  # before the benches, not after
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     files = sweep_files(args.out, args.param, args.values)
     if not args.plot_only:
         for value, out in zip(args.values, files):
@@ -130,9 +136,9 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     try:
         runs = [read_records(file) for file in files]
-        plot_sweep(args.param, args.values, runs, args.png, args.title or f"gpd and gpds against {LABELS[args.param]}")
+        plot_sweep(args.param, args.values, runs, png, args.title or f"gpd and gpds against {LABELS[args.param]}")
     except (OSError, ValueError, ImportError) as e:  # a file's error names it
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    print(f"wrote {args.png}")
+    print(f"wrote {png}")
     return EXIT_OK

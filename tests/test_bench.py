@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+import torch
 
 from conftest import ROOT, SCENES
 from gpd_viz import cli
@@ -346,17 +347,58 @@ def test_ray_local_cluster_runs_the_tasks(tmp_path):
         (["--workers", "0"], "--workers must be positive"),
         (["--steps", "0"], "--steps must be positive"),
         (["--steps", "1000"], "more than the polynomial model's"),
+        (["--device", "bogus"], "--device 'bogus': expected auto, cpu, cuda or cuda:N"),
+        (["--workers", "2", "--plan-timeout", "inf"], "--plan-timeout must be positive and finite, got inf"),
+        (["--workers", "2", "--plan-timeout", "nan"], "--plan-timeout must be positive and finite, got nan"),
+        (["--rrt-time", "-1"], "--rrt-time must be positive and finite, got -1.0"),
+        (["--rrt-time", "nan"], "--rrt-time must be positive and finite, got nan"),
     ],
 )
 def test_bench_bad_scale_options(capsys, args, message):
-    code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "gpd", "-q", *args])
+    code = cli.main(["bench", "--problems", str(CUBBY), "--limit", "1", "--planners", "gpd", "-q", *args])
     assert code == 2 and message in capsys.readouterr().err
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is there")
+def test_bench_without_cuda_refuses_device_cuda(capsys):
+    code = cli.main(["bench", "--problems", str(CUBBY), "--planners", "gpd", "--device", "cuda", "-q"])
+    assert code == 2 and capsys.readouterr().err == "error: --device cuda: CUDA is not available here\n"
+
+
+def test_bench_refuses_a_problem_file_it_cannot_read_before_planning(tmp_path, capsys):
+    (tmp_path / "ok.json").write_text((SCENES / "dresser.json").read_text())
+    (tmp_path / "malformed.json").write_text('{"obstacles": ')
+    out = tmp_path / "run.json"
+    code = cli.main(["bench", "--problems", str(tmp_path), "--planners", "rrt-connect", "--json", str(out), "-q"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.err.startswith(f"error: {tmp_path / 'malformed.json'}: invalid JSON"), captured.err
+    assert captured.out == "" and not out.exists()  # no plan run, so no table that leaves the file out
+
+
+def test_bench_refuses_a_prior_for_another_robot_before_planning(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    iiwa = ROOT / "checkpoints" / "gpd_iiwa.pt"
+    argv = ["--problems", str(CUBBY), "--planners", "rrt-connect,gpd", "--checkpoint", str(iiwa), "--json", str(out)]
+    code = cli.main(["bench", *argv, "--limit", "1", "-q"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith(f"error: {iiwa}: a prior for pybullet_data:kuka_iiwa/model.urdf (joints "), err
+    assert "but the scene's robot panda.urdf has joints panda_joint1" in err and not out.exists()
+
+
+def test_ray_address_without_a_cluster_is_a_clear_error(capsys, monkeypatch):
+    pytest.importorskip("ray")
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    argv = ["--problems", str(CUBBY), "--limit", "1", "--planners", "rrt-connect", "--ray-address", "auto", "-q"]
+    assert cli.main(["bench", *argv]) == 2
+    err = capsys.readouterr().err
+    assert "error: --ray-address auto: cannot connect (Could not find any running Ray instance" in err, err
 
 
 def test_bench_refuses_problems_of_two_robots(tmp_path, capsys):
     (tmp_path / "dresser.json").write_text((SCENES / "dresser.json").read_text())
-    xarm6_scene(tmp_path)
-    code = cli.main(["bench", "--problems", str(tmp_path), "--planners", "rrt-connect", "-q"])
+    xarm6 = xarm6_scene(tmp_path)  # beside its sphere file, which is no problem file: the scenes named one by one
+    problems = [str(tmp_path / "dresser.json"), str(xarm6)]
+    code = cli.main(["bench", "--problems", *problems, "--planners", "rrt-connect", "-q"])
     err = capsys.readouterr().err
     assert code == 2 and "the problems are for 2 robots (" in err and "xarm6_robot.urdf: 1" in err, err
     assert "bench one at a time" in err
@@ -454,6 +496,30 @@ def test_records_read_back_as_written_and_a_record_missing_a_field_is_refused(tm
     path.write_text("{not json")
     with pytest.raises(ValueError, match="run.json: not JSON"):
         read_run(path)
+
+
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("time_total_s", None, "time_total_s must be a finite number, got null"),
+        ("time_total_s", "fast", 'time_total_s must be a finite number, got "fast"'),
+        ("time_denoise_s", float("nan"), "time_denoise_s must be a finite number, got NaN"),
+        ("success", "yes", 'success must be true or false, got "yes"'),
+        ("seed", 1.5, "seed must be a whole number or null, got 1.5"),
+        ("planner", 5, "planner must be a string, got 5"),
+    ],
+)
+def test_a_record_field_of_the_wrong_type_is_named_by_tables_and_plot(tmp_path, capsys, field, value, words):
+    path = tmp_path / "run.json"
+    write_run(path, [rec("gpd", "a", "1", True), rec("gpd", "a", "2", True)], run_options(Options()))
+    data = json.loads(path.read_text())
+    data["records"][1][field] = value
+    path.write_text(json.dumps(data))
+    png = tmp_path / "plot.png"
+    for command in (["tables", str(path)], ["plot", str(path), "--out", str(png)]):
+        assert cli.main(command) == 2
+        assert capsys.readouterr().err.strip() == f"error: {path}: record 1: {words}"
+    assert not png.exists()
 
 
 def test_the_committed_records_read_and_their_replays_use_the_entry_point():

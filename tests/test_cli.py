@@ -43,14 +43,27 @@ def test_check_reports_bad_problems_and_goes_on(tmp_path):
     assert code == 1 and lines[-1] == "valid: 1/5", out
     assert any("b_collides" in line and "start: " in line and "collides with obstacle 'ball'" in line for line in lines)
     assert any("c_limits" in line and "goal: joint limit: panda_joint4 = 0.5000" in line for line in lines)
-    assert any("d_broken.json: invalid JSON" in line for line in lines)
-    assert any("e_negative.json: obstacles[0].radius: must be positive" in line for line in lines)
+    assert "d_broken.json: invalid JSON" in err and "d_broken" not in out  # errors go to stderr, as elsewhere
+    assert "e_negative.json: obstacles[0].radius: must be positive" in err
+    assert "Traceback" not in err
+
+
+def test_check_goes_on_past_a_bad_link_and_a_too_deep_file(tmp_path):
+    """A field only the robot judges (goal.link) and JSON nested past the parser's depth are per-file errors."""
+    write(tmp_path, "a_ok.json", VALID)
+    bad_link = {"position": [0.5, 0, 0.4], "quaternion_xyzw": [1, 0, 0, 0], "link": "nolink"}
+    write(tmp_path, "b_link.json", dict(VALID, goal=bad_link))
+    (tmp_path / "c_deep.json").write_text("[" * 100_000)
+    code, out, err = run("check", str(tmp_path))
+    assert code == 1 and out.strip().splitlines()[-2:] == [f"{tmp_path.name}: 1/2 valid", "valid: 1/3"], out + err
+    assert f"error: {tmp_path / 'b_link.json'}: goal.link: no link 'nolink'" in err
+    assert f"error: {tmp_path / 'c_deep.json'}: invalid JSON: nested too deeply" in err
     assert "Traceback" not in err
 
 
 def test_check_missing_path_is_one_clear_line():
     code, out, err = run("check", "no/such/place")
-    assert code == 1 and "error: no/such/place: no such file or folder" in out
+    assert code == 1 and "error: no/such/place: no such file or folder" in err
     assert out.strip().splitlines()[-1] == "valid: 0/1" and "Traceback" not in err
 
 
@@ -92,3 +105,26 @@ def test_app_command_refuses_options_that_do_not_go_together(tmp_path):
     assert code == 2 and err.splitlines()[-1] == "gpd-viz app: error: --headless and --record go together"
     code, out, _ = app("--help")
     assert code == 0 and "{gpd,gpd-7g,pd,waypoint}" in out and "GPD_VIZ_CHECKPOINTS" in out
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--robot", "{tmp}/norobot"], "{tmp}/norobot/robot.json not found: prepare the robot"),
+        (
+            ["--out", "{tmp}/file.json/ts"],
+            "--out {tmp}/file.json/ts: cannot write there ({tmp}/file.json is a file, not a folder)",
+        ),
+        (["--time-limit", "nan"], "--time-limit must be positive, got nan"),
+        (["--families", ","], "--families ',' names no family; choose from tabletop, cubby"),
+    ],
+)
+def test_testset_refuses_bad_options_before_writing(tmp_path, capsys, args, message):
+    from gpd_viz.cli import main
+
+    (tmp_path / "file.json").write_text("{}")
+    argv = ["testset", "--out", f"{tmp_path}/ts", "--per-family", "1", "-q", *(a.format(tmp=tmp_path) for a in args)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {message.format(tmp=tmp_path)}") and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "ts").exists()

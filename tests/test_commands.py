@@ -90,6 +90,16 @@ def test_plot_refuses_records_of_two_clocks_and_records_without_a_success(tmp_pa
     assert not out.exists()
 
 
+def test_plot_names_the_file_it_writes_and_refuses_a_folder(tmp_path, capsys):
+    records = some_records(tmp_path / "cpu.json", "cpu", keep=400)
+    assert plots.run(command(plots, [records, "--out", tmp_path / "anytime"])) == EXIT_OK
+    assert capsys.readouterr().out == f"wrote {tmp_path / 'anytime.png'}\n"  # the suffix matplotlib adds, said
+    assert (tmp_path / "anytime.png").is_file()
+    assert plots.run(command(plots, [records, "--out", tmp_path])) == EXIT_USAGE
+    example = tmp_path / "plot.png"
+    assert capsys.readouterr().err == f"error: --out {tmp_path}: a folder; give the file to write, e.g. {example}\n"
+
+
 def test_sweep_plots_the_files_already_there(tmp_path, capsys):
     png = tmp_path / "steps.png"
     args = ["--param", "steps", "--problems", SCENES / "hard_sets", "--out", RECORDS / "sweep_steps_hard"]
@@ -108,6 +118,17 @@ def test_sweep_names_missing_records_and_bad_values(tmp_path, capsys):
     with pytest.raises(SystemExit):
         command(sweep, [*args, "--values", "8,0"])
     assert "'8,0': every value must be positive" in capsys.readouterr().err
+
+
+def test_sweep_refuses_a_folder_for_the_plot_and_a_limit_bench_refuses(tmp_path, capfd):
+    args = ["--param", "steps", "--values", "8", "--problems", SCENES / "cubby.json", "--out", tmp_path / "runs"]
+    assert sweep.run(command(sweep, [*args, "--png", tmp_path])) == EXIT_USAGE
+    example = tmp_path / "plot.png"
+    assert capfd.readouterr().err == f"error: --png {tmp_path}: a folder; give the file to write, e.g. {example}\n"
+    assert not (tmp_path / "runs").exists()  # refused before the first bench
+    assert sweep.run(command(sweep, [*args, "--png", tmp_path / "x.png", "--limit", "0"])) == EXIT_USAGE
+    assert "error: --limit must be positive" in capfd.readouterr().err  # bench's own refusal, as for bench --limit 0
+    assert not (tmp_path / "runs" / "steps_8.json").exists()
 
 
 @pytest.mark.slow

@@ -66,6 +66,24 @@ def test_set_made_before_the_clock_option_resumes_on_the_wall_clock(tmp_path):
         prepare(GenConfig(**{**SMALL.__dict__, "clock": "cpu"}), tmp_path)
 
 
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[1]", "not a data set's record (an object whose 'config' is an object)"),
+        ('{"format": "gpd_viz.dataset/1", "config": [1]}', "not a data set's record"),
+        ("[" * 100_000, "unreadable (maximum recursion depth exceeded"),
+    ],
+)
+def test_a_dataset_json_that_is_not_a_data_set_s_is_named(tmp_path, capsys, text, words):
+    from gpd_viz.cli import main
+
+    meta = tmp_path / "dataset.json"
+    meta.write_text(text)
+    assert main(["datagen", "--out", str(tmp_path), "--scenes", "1", "-q"]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {meta}: {words}")
+    assert meta.read_text() == text  # left as it was
+
+
 def test_cpu_clock_generation(tmp_path):
     config = GenConfig(**{**SMALL.__dict__, "scenes": 1, "clock": "cpu"})
     summary = run(config, tmp_path, workers=1, progress=False)
@@ -131,6 +149,8 @@ def test_a_terminated_datagen_stops_its_workers(tmp_path):
         (["--workers", "0"], "--workers: must be positive"),
         (["--out", "/proc/nope"], "cannot write there"),
         (["--clock", "sundial"], "argument --clock: invalid choice"),
+        (["--finger-opening", "-3"], "--finger-opening: must be within [0, 0.1] m per finger, got -3.0"),
+        (["--robot", "/no/such/robot"], "/no/such/robot/robot.json not found: prepare the robot"),
     ],
 )
 def test_bad_options(tmp_path, args, words):
@@ -143,6 +163,7 @@ def test_bad_options(tmp_path, args, words):
         timeout=120,
     )
     assert result.returncode == 2 and words in result.stderr and "Traceback" not in result.stderr, result.stderr
+    assert not (tmp_path / "d").exists()  # refused before --out is made
 
 
 @pytest.mark.slow

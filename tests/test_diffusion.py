@@ -110,6 +110,8 @@ def test_unet_size_and_config():
         (dict(mults=()), "mults must be positive"),
         (dict(kernel_size=4), "kernel_size must be odd"),
         (dict(T=0), "T must be >= 1"),
+        (dict(base=0), "base must be >= 1, got 0"),
+        (dict(groups=0), "groups must be >= 1, got 0"),
     ],
 )
 def test_model_config_rejects_bad_values(kwargs, message):
@@ -120,6 +122,21 @@ def test_model_config_rejects_bad_values(kwargs, message):
 def test_model_config_from_dict_rejects_unknown_keys():
     with pytest.raises(ValueError, match=r"unknown keys \['depth'\]"):
         ModelConfig.from_dict(dict(ModelConfig().to_dict(), depth=3))
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (dict(base="sixteen"), "base must be an int, got 'sixteen'"),
+        (dict(T=64.0), "T must be an int, got 64.0"),
+        (dict(channels=True), "channels must be an int, got True"),
+        (dict(mults=[1, "2"]), r"mults must be a list of ints, got \[1, '2'\]"),
+        (dict(space=3), "space must be a string, got 3"),
+    ],
+)
+def test_model_config_from_dict_names_a_field_of_the_wrong_kind(changes, message):
+    with pytest.raises(ValueError, match=message):
+        ModelConfig.from_dict(dict(ModelConfig().to_dict(), **changes))
 
 
 # ----------------------------------------------------------------------------- data and normalisation
@@ -346,6 +363,25 @@ def test_checkpoint_errors(tmp_path):
     torch.save([1, 2], tmp_path / "list.pt")
     with pytest.raises(ValueError, match="holds a list"):
         load_checkpoint(tmp_path / "list.pt")
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (dict(ema_state_dict=5), "ema_state_dict must map weight names to tensors, got int"),
+        (
+            dict(ema_state_dict={"time_mlp.1.weight": 3}),
+            r"ema_state_dict must map weight names to tensors; not tensors: time_mlp.1.weight \(int\)",
+        ),
+        (dict(config=5), "bad model config: must be a dict of fields, got int"),
+        (dict(config={"base": "sixteen"}), "bad model config: base must be an int, got 'sixteen'"),
+    ],
+)
+def test_checkpoint_with_values_of_the_wrong_kind_is_named(tmp_path, damage, message):
+    path, _ = saved(tmp_path)
+    torch.save(dict(torch.load(path, weights_only=True), **damage), tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match=f"bad.pt: {message}"):
+        load_checkpoint(tmp_path / "bad.pt")
 
 
 def test_respaced_schedule_keeps_alpha_bar_at_kept_steps_and_samples_in_fewer_steps():

@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from conftest import benchmarks_or_skip
+from gpd_viz.cli import main
 from gpd_viz.importers import load_moveit, load_problems, load_robometrics
 from gpd_viz.robot import Robot
 from gpd_viz.scene import Box, Cylinder, JointGoal, PoseGoal, SceneError
@@ -70,6 +71,21 @@ def test_moveit_pair_object_pose_dimensions_and_joint_order(tmp_path):
         ),
         (SCENE, REQUEST.replace("0.785, 0.065", "0.785, .nan"), "must be finite"),
         (SCENE + "\n  - [unclosed", REQUEST, "invalid YAML"),
+        (
+            "world:\n  collision_objects:\n    - {id: a, primitives: 5, primitive_poses: 5}\n",
+            REQUEST,
+            "scene0001.yaml: world.collision_objects[0].primitives: must be a list, got number 5",
+        ),
+        (
+            SCENE,
+            "start_state:\n  joint_state: 5\ngoal_constraints: []\n",
+            "request0001.yaml: start_state.joint_state: must be an object with 'name' and 'position', got number 5",
+        ),
+        (
+            SCENE,
+            REQUEST.split("  - joint_constraints:")[0] + "  - joint_constraints: 7\n",
+            "request0001.yaml: goal_constraints[0].joint_constraints: must be a list, got number 7",
+        ),
     ],
 )
 def test_moveit_bad_input(tmp_path, scene, request_text, words):
@@ -87,6 +103,27 @@ def test_folder_collects_errors_and_goes_on(tmp_path):
     assert len(errors) == 1 and "no matching PlanningScene file scene0002.yaml" in str(errors[0])
     with pytest.raises(SceneError):
         load_problems(tmp_path)
+
+
+ROBOMETRICS = """myset:
+  - start: [0, -0.785, 0, -2.356, 0, 1.571, 0.785]
+    goal_pose: {position_xyz: [0.5, 0, 0.4], quaternion_wxyz: [0, 1, 0, 0]}
+"""
+
+
+@pytest.mark.parametrize(
+    "line, words",
+    [
+        ("obstacles: [1, 2]", "myset[0].obstacles: must be a mapping of obstacle kinds, got a list of 2"),
+        ("goal_ik: 5", "myset[0].goal_ik: must be a list of joint vectors, got number 5"),
+    ],
+)
+def test_robometrics_fields_of_the_wrong_type_are_named(tmp_path, capsys, line, words):
+    path = tmp_path / "problems.yaml"
+    path.write_text(ROBOMETRICS + f"    {line}\n")
+    assert main(["check", "-q", str(path)]) == 1
+    out, err = capsys.readouterr()
+    assert f"error: {path}: {words}" in err and out.strip().splitlines()[-1] == "valid: 0/1"
 
 
 def test_motionbenchmaker_sets_load_as_they_are():

@@ -124,3 +124,59 @@ def test_a_six_joint_set_packs_and_reads_back_with_its_joint_count(tmp_path):
     assert after.x.shape == before.shape == (8, 6, 8) and after.robot["joints"] == joints
     assert torch.allclose(after.x, before, atol=2 / LEVELS, rtol=0)
     assert load_dataset(out, "waypoint").x.shape == (8, 6, 50)
+
+
+def _one_shard_set(out, n=4):
+    """A Panda data set folder holding one hand-made shard of ``n`` trajectories."""
+    import json
+
+    from gpd_viz import bernstein
+
+    out.mkdir()
+    (out / "dataset.json").write_text(json.dumps({"config": {}}))
+    alpha = np.random.default_rng(0).uniform(-1, 1, (n, 7, 8)).astype(np.float32)
+    np.savez(
+        out / "shard_00000.npz",
+        alpha=alpha,
+        waypoints=bernstein.decode(torch.from_numpy(alpha)).transpose(-1, -2).numpy(),
+        scene_id=np.zeros(n, dtype=np.int64),
+        kind=np.array(["task_task"] * n),
+        stats=np.array(json.dumps({"solved": n})),
+        fit_errors=np.zeros(n, dtype=np.float32),
+    )
+    return out
+
+
+def test_a_file_not_named_as_a_shard_is_left_with_a_warning(tmp_path):
+    out = _one_shard_set(tmp_path / "data")
+    stray = out / "shard_abc.npz"
+    stray.write_bytes((out / "shard_00000.npz").read_bytes())
+    done = subprocess.run(
+        [sys.executable, "-m", "gpd_viz", "pack", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert f"warning: {stray} is not named as a shard (shard_NNNNN.npz); left alone" in done.stdout
+    assert "part_000.npz: 4 trajectories of 1 shards" in done.stdout and stray.exists()
+    assert len(load_dataset(out, "polynomial").x) == 4  # training reads the part, not the stray file
+
+
+@pytest.mark.parametrize(
+    "array, value, words",
+    [
+        ("alpha_low", np.full(7, np.nan), "alpha_low must be finite; got [nan, nan"),
+        ("alpha_high", np.ones(3), "expected alpha_high float (7,), one a joint; got float64 (3,)"),
+        ("alpha_low", np.zeros(7, dtype=np.int64), "expected alpha_low float (7,), one a joint; got int64 (7,)"),
+    ],
+)
+def test_a_part_with_bad_joint_ranges_is_named_before_training(tmp_path, capsys, array, value, words):
+    from gpd_viz.cli import main
+
+    out = _one_shard_set(tmp_path / "data")
+    (part,) = pack(out)
+    with np.load(part) as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez_compressed(part, **{**arrays, array: value})
+    checkpoint = tmp_path / "prior.pt"
+    assert main(["train", str(out), "--out", str(checkpoint), "--steps", "1", "--device", "cpu", "-q"]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {part}: {words}")
+    assert not checkpoint.exists()

@@ -192,6 +192,38 @@ def test_record_needs_headless():
     assert result.returncode == 2 and "--headless and --record go together" in result.stderr
 
 
+def test_bad_sampler_levers_exit_2_with_one_line(tmp_path):
+    out = tmp_path / "x.rrd"
+    dresser = str(ROOT / "scenes" / "dresser.json")
+    result = app("--scene", dresser, "--headless", "--record", str(out), "--late-updates", "0", timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "gpd_viz: error: late updates must be >= 1 and refine steps >= 0, got 0 and 32"
+    ]
+
+
+def test_record_refuses_a_folder_and_a_path_under_a_file(tmp_path):
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    for out, message in (
+        (tmp_path, f"a folder; give the file to write, e.g. {tmp_path / 'run.rrd'}"),
+        (a_file / "x.rrd", f"cannot write there ({a_file} is a file, not a folder)"),
+    ):
+        result = app("--scene", str(ROOT / "scenes" / "dresser.json"), "--headless", "--record", str(out), timeout=120)
+        assert result.returncode == 2
+        assert result.stderr.strip().splitlines() == [f"gpd_viz: error: --record {out}: {message}"]
+
+
+def test_a_prior_for_another_robot_exits_2_before_the_recording(tmp_path):
+    out, iiwa = tmp_path / "x.rrd", ROOT / "checkpoints" / "gpd_iiwa.pt"
+    dresser = str(ROOT / "scenes" / "dresser.json")
+    result = app("--scene", dresser, "--headless", "--record", str(out), "--checkpoint", str(iiwa), timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"gpd_viz: error: {iiwa}: a prior for pybullet_data:kuka"), lines
+    assert "but the scene's robot panda.urdf has joints panda_joint1" in lines[0] and not out.exists()
+
+
 def test_held_box_moves_with_the_hand(tmp_path):
     """A scene with a held box: the box has its own entity, posed at every waypoint of the plan."""
     from rerun.chunk import RrdReader

@@ -129,6 +129,7 @@ def test_bad_files(tmp_path):
         "bad.json": b'{"name": ',
         "latin1.json": '{"name": "caf\xe9"}'.encode("latin-1"),
         "list.json": b"[1, 2]",
+        "deep.json": b"[" * 100_000,
     }
     messages = {}
     for name, content in cases.items():
@@ -142,6 +143,7 @@ def test_bad_files(tmp_path):
     assert "invalid JSON at line 1" in messages["bad.json"]
     assert "not UTF-8" in messages["latin1.json"]
     assert "top level must be an object" in messages["list.json"]
+    assert "invalid JSON: nested too deeply" in messages["deep.json"]
     with pytest.raises(SceneError, match="is a directory"):
         load_scene(tmp_path)
 

@@ -109,6 +109,8 @@ def test_bad_training_config(changes, message):
         (dict(data_dir="missing"), FileNotFoundError, "missing does not exist"),
         (dict(config=ModelConfig(length=16)), ValueError, r"expects \(N, 7, 16\)"),
         (dict(out_path="."), ValueError, "is a folder"),
+        (dict(out_path="data/dataset.json/p.pt"), ValueError, "data/dataset.json is a file, not a folder"),
+        (dict(out_path="data/dataset.json/sub/p.pt"), ValueError, "data/dataset.json is a file, not a folder"),
     ],
 )
 def test_bad_training_input(tmp_path, kwargs, error, message):
@@ -168,6 +170,7 @@ def test_cli_trains_and_writes_checkpoint_state_and_card(tmp_path, capsys):
         (["--mults", "1,x"], "--mults: expected comma-separated integers"),
         (["--base", "12"], "groups=8 must divide"),
         (["--steps", "0"], "steps must be >= 1"),
+        (["--base", "0"], "base must be >= 1, got 0"),
     ],
 )
 def test_cli_bad_options_exit_2(tmp_path, capsys, argv, message):
@@ -180,6 +183,31 @@ def test_cli_bad_options_exit_2(tmp_path, capsys, argv, message):
 def test_cli_missing_data_exit_2(tmp_path, capsys):
     assert cli(["train", str(tmp_path / "nope"), "--out", str(tmp_path / "p.pt"), "-q"]) == 2
     assert "error: data set folder" in capsys.readouterr().err
+
+
+def test_cli_out_under_a_file_is_refused_before_training(tmp_path, capsys):
+    write_lines(tmp_path / "data", n=8)
+    out = tmp_path / "data" / "dataset.json" / "p.pt"
+    argv = ["train", str(tmp_path / "data"), "--out", str(out), "--steps", "2", "--batch-size", "4", "--base", "8"]
+    assert cli([*argv, "--mults", "1,2", "-q"]) == 2
+    assert capsys.readouterr().err == f"error: --out {out}: cannot write there ({out.parent} is a file, not a folder)\n"
+
+
+def test_cli_write_error_during_training_is_one_line(tmp_path, capsys):
+    write_lines(tmp_path / "data", n=8)
+    out = tmp_path / "p.pt"
+    out.with_name("p.pt.state").mkdir()  # the state file's place is taken: its save fails after training
+    argv = ["train", str(tmp_path / "data"), "--out", str(out), "--steps", "1", "--batch-size", "4", "--fresh"]
+    assert cli([*argv, "--base", "8", "--mults", "1,2", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "p.pt.state" in err and len(err.splitlines()) == 1
+
+
+def test_cli_space_choices_are_their_names(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        cli(["train", str(tmp_path), "--space", "bogus"])
+    err = capsys.readouterr().err
+    assert "invalid choice: 'bogus'" in err and "polynomial" in err and "waypoint" in err and "Space." not in err
 
 
 SCRIPT = """

@@ -30,7 +30,8 @@ import numpy as np
 
 from ..clock import Clock
 from ..ray_cluster import init_ray
-from ..scene import RobotSetup
+from ..scene import MAX_FINGER_OPENING, RobotSetup
+from ..writable import check_writable
 from .packing import packed_shards, part_paths, read_part_arrays, shard_files, shard_index
 
 FORMAT = "gpd_viz.dataset/1"
@@ -63,6 +64,10 @@ class GenConfig:
                 raise ValueError(f"--{name.replace('_', '-')}: must be positive, got {getattr(self, name)}")
         if not self.time_limit > 0:
             raise ValueError(f"--time-limit: must be positive, got {self.time_limit}")
+        if not 0 <= self.finger_opening <= MAX_FINGER_OPENING:  # the scene format's range: the set's scenes must load
+            raise ValueError(
+                f"--finger-opening: must be within [0, {MAX_FINGER_OPENING}] m per finger, got {self.finger_opening}"
+            )
         object.__setattr__(self, "clock", Clock.parse(self.clock, "--clock").value)
 
     @property
@@ -196,24 +201,22 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
     """Create or re-open the output folder; return the shards still to make."""
     from ..robot import robot_record
 
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    check_writable(out, "--out", folder=True)
     meta = out / "dataset.json"
     wanted = {"format": FORMAT, "config": dataclasses.asdict(config), "robot": robot_record(config.robot_setup)}
     wanted["config"]["families"] = list(config.families)
     if meta.exists():
         try:
             existing = json.loads(meta.read_text())
-        except (OSError, json.JSONDecodeError) as e:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:  # RecursionError: too deep
             raise ValueError(f"{meta}: unreadable ({e}); remove it or choose another --out") from None
+        if not isinstance(existing, dict) or not isinstance(existing.get("config", {}), dict):
+            raise ValueError(
+                f"{meta}: not a data set's record (an object whose 'config' is an object); "
+                "remove it or choose another --out"
+            )
         # an option added since the set was made has its default there
-        old = dataclasses.asdict(GenConfig()) | existing.get("config", {})
-        old["families"] = list(old["families"])
+        old = dataclasses.asdict(GenConfig()) | {"families": list(GenConfig().families)} | existing.get("config", {})
         # `scenes` may grow between runs: finished shards stay valid
         diff = sorted(k for k in wanted["config"] if k != "scenes" and old.get(k) != wanted["config"][k])
         if existing.get("format") != FORMAT or diff:

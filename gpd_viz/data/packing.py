@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import zipfile
 import zlib
 from pathlib import Path
@@ -41,9 +42,12 @@ def part_paths(folder: Path) -> list[Path]:
     return sorted(p for p in Path(folder).glob("part_*.npz") if not p.name.endswith(".tmp.npz"))
 
 
+_SHARD_NAME = re.compile(r"shard_\d+\.npz")  # as the generator names a finished shard
+
+
 def shard_files(folder: Path) -> list[Path]:
-    # shard_K.tmp.npz is a shard the generator is still writing (it renames it when done).
-    return sorted(p for p in Path(folder).glob("shard_*.npz") if not p.name.endswith(".tmp.npz"))
+    # Not shard_K.tmp.npz, a shard the generator is still writing (it renames it when done), nor other names.
+    return sorted(p for p in Path(folder).glob("shard_*.npz") if _SHARD_NAME.fullmatch(p.name))
 
 
 def shard_index(path: Path) -> int:
@@ -94,12 +98,17 @@ def read_part_arrays(path: Path) -> dict[str, np.ndarray]:
     missing = [k for k in wanted if k not in arrays]
     if missing:
         raise ValueError(f"{path}: missing arrays {missing}")
-    codes, low = arrays["alpha_q"], arrays["alpha_low"]
+    codes = arrays["alpha_q"]
     n = len(arrays["scene_id"])
-    if codes.dtype != np.uint16 or codes.ndim != 3 or codes.shape[0] != n or low.shape != (codes.shape[1],):
-        raise ValueError(
-            f"{path}: expected alpha_q uint16 (N, D, L) and alpha_low (D,); got {codes.shape}, {low.shape}"
-        )
+    if codes.dtype != np.uint16 or codes.ndim != 3 or codes.shape[0] != n:
+        raise ValueError(f"{path}: expected alpha_q uint16 (N, D, L) with N = {n}; got {codes.dtype} {codes.shape}")
+    dof = codes.shape[1]
+    for name in ("alpha_low", "alpha_high"):  # each joint's range: a bad one decodes every trajectory wrong
+        bound = arrays[name]
+        if bound.dtype.kind != "f" or bound.shape != (dof,):
+            raise ValueError(f"{path}: expected {name} float ({dof},), one a joint; got {bound.dtype} {bound.shape}")
+        if not np.isfinite(bound).all():
+            raise ValueError(f"{path}: {name} must be finite; got {bound.tolist()}")
     return arrays
 
 
@@ -149,6 +158,9 @@ def pack(folder: str | Path) -> list[Path]:
         raise FileNotFoundError(f"{folder}/dataset.json not found: not a data set folder")
     done = packed_shards(folder)
     files = shard_files(folder)
+    for path in sorted(set(folder.glob("shard_*.npz")) - set(files)):
+        if not path.name.endswith(".tmp.npz"):  # e.g. a copy someone made: not the generator's to remake
+            print(f"warning: {path} is not named as a shard (shard_NNNNN.npz); left alone, not packed")
     for path in files:
         if shard_index(path) in done:
             path.unlink()

@@ -134,8 +134,16 @@ def _robot(path, robot, channels: int) -> dict:
     return {"urdf": str(robot.get("urdf", "?")), "joints": joints}
 
 
-def _check_weights(path, model: TemporalUNet, state: dict) -> None:
+def _check_weights(path, model: TemporalUNet, state: object) -> None:
     """Say which weights do not fit the config, rather than load_state_dict's wall of text."""
+    if not isinstance(state, dict):
+        raise ValueError(f"{path}: ema_state_dict must map weight names to tensors, got {type(state).__name__}")
+    odd = [f"{k} ({type(v).__name__})" for k, v in state.items() if not isinstance(v, torch.Tensor)]
+    if odd:
+        more = f" and {len(odd) - 3} more" if len(odd) > 3 else ""
+        raise ValueError(
+            f"{path}: ema_state_dict must map weight names to tensors; not tensors: " + ", ".join(odd[:3]) + more
+        )
     expected = model.state_dict()
     problems = [f"missing {k}" for k in expected if k not in state]
     problems += [f"unexpected {k}" for k in state if k not in expected]

@@ -75,9 +75,14 @@ class ModelConfig:
             problems.append(f"channels must be >= 1, got {self.channels}")
         if self.length < 2:
             problems.append(f"length must be >= 2, got {self.length}")
+        if self.base < 1:
+            problems.append(f"base must be >= 1, got {self.base}")
+        if self.groups < 1:
+            problems.append(f"groups must be >= 1, got {self.groups}")
         if not self.mults or min(self.mults) < 1:
             problems.append(f"mults must be positive integers, got {list(self.mults)}")
-        elif any(self.base * m % self.groups for m in self.mults):
+        # a base or groups below 1 is named above (and groups 0 would raise ZeroDivisionError here)
+        elif self.base >= 1 and self.groups >= 1 and any(self.base * m % self.groups for m in self.mults):
             problems.append(
                 f"groups={self.groups} must divide base * mult for every mult "
                 f"(base={self.base}, mults={list(self.mults)})"
@@ -100,12 +105,30 @@ class ModelConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> ModelConfig:
+    def from_dict(cls, d: object) -> ModelConfig:
+        """The config of ``to_dict``'s dict; ValueError naming the field for a key or value of the wrong kind."""
+        if not isinstance(d, dict):
+            raise ValueError(f"bad model config: must be a dict of fields, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
+        unknown = sorted(set(d) - known, key=str)
         if unknown:
             raise ValueError(f"bad model config: unknown keys {unknown}")
+        for name, value in d.items():
+            kind = _KINDS.get(name, "an int")
+            if not _is_kind(value, kind):
+                raise ValueError(f"bad model config: {name} must be {kind}, got {value!r}")
         return cls(**d)
+
+
+_KINDS = {"space": "a string", "schedule": "a string", "mults": "a list of ints"}  # ModelConfig's others: an int
+
+
+def _is_kind(value: object, kind: str) -> bool:
+    if kind == "a string":
+        return isinstance(value, str)
+    if kind == "a list of ints":
+        return isinstance(value, (list, tuple)) and all(_is_kind(m, "an int") for m in value)
+    return isinstance(value, int) and not isinstance(value, bool)  # True is an int to Python, not a size
 
 
 def default_config(space: Space | str) -> ModelConfig:

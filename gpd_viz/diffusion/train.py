@@ -38,9 +38,10 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
 from ..exit_codes import EXIT_OK, EXIT_USAGE
+from ..writable import check_writable
 from .checkpoint import TRAIN_STATE_FORMAT, atomic_save, read_torch_file, save_checkpoint, write_model_card
 from .dataset import Normalisation, load_dataset
-from .denoiser import SPACES, ModelConfig, TemporalUNet, default_config, parameter_count
+from .denoiser import ModelConfig, Space, TemporalUNet, default_config, parameter_count
 from .schedule import cosine_schedule
 
 LOSS_WINDOW = 100  # steps averaged for the progress bar and the card's final loss
@@ -124,7 +125,9 @@ def train(
         )
     rank, world, owns_group = _init_distributed(training.device)
     try:
-        dev = _device(training.device, rank if world > 1 else None)
+        if rank == 0:  # the one process that writes
+            check_writable(out_path, "--out", example="prior.pt")  # not after save_every steps
+        dev = resolve_device(training.device, rank if world > 1 else None)
         state = _start(config, training, data, _state_path(out_path), dev)
         started, first_step = time.perf_counter(), state.step
 
@@ -273,7 +276,7 @@ def _init_distributed(device: str) -> tuple[int, int, bool]:
     return dist.get_rank(), dist.get_world_size(), True
 
 
-def _device(device: str, rank: int | None) -> torch.device:
+def resolve_device(device: str, rank: int | None) -> torch.device:
     """ "auto" is CUDA when available; under DDP each process takes the GPU of its LOCAL_RANK."""
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -385,7 +388,7 @@ def register(commands) -> None:
     p.add_argument("--out", help="checkpoint file to write (default checkpoints/prior_SPACE.pt)")
     p.add_argument(
         "--space",
-        choices=list(SPACES),
+        choices=[str(s) for s in Space],
         default="polynomial",
         help="polynomial: 8 control points (GPD); waypoint: 50 waypoints (MPD-style baseline)",
     )
@@ -440,7 +443,7 @@ def _run(args: argparse.Namespace) -> int:
             quiet=args.quiet,
         )
         result = train(config_from_args(args), args.data, out, training)
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, OSError) as e:  # OSError: e.g. the disk filling up during training
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     if result.card is not None:

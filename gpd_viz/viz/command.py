@@ -157,15 +157,16 @@ def run(args: argparse.Namespace) -> int:
     from ..planners import Options, checkpoint_paths
     from .live import LiveError, open_live
 
-    try:
-        scene = scenes_dir() / "dresser.json" if args.scene is None else find_scene(args.scene)
-        live = open_live(args.rerun_connect, args.rerun_serve, args.rerun_grpc_port, args.host)
-    except (FileNotFoundError, LiveError) as e:
-        print(f"gpd_viz: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
     checkpoints = checkpoint_paths(args.checkpoint, args.waypoint_checkpoint)
     levers = {name: getattr(args, name) for _, name, _, _ in SAMPLER_FLAGS}
-    options = Options(samples=args.samples, seed=args.seed, checkpoints=checkpoints, steps=args.steps, **levers)
+    try:
+        # Options check the levers, as for bench; built here, not in check(), as they import torch
+        options = Options(samples=args.samples, seed=args.seed, checkpoints=checkpoints, steps=args.steps, **levers)
+        scene = scenes_dir() / "dresser.json" if args.scene is None else find_scene(args.scene)
+        live = open_live(args.rerun_connect, args.rerun_serve, args.rerun_grpc_port, args.host)
+    except (ValueError, FileNotFoundError, LiveError) as e:
+        print(f"gpd_viz: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     if args.headless:
         from .headless import record
 

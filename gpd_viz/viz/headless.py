@@ -36,6 +36,7 @@ from ..planners import (
 )
 from ..scene import SceneError
 from ..stitching import run_to_end
+from ..writable import check_writable
 from . import APP_PLANNER_OF
 from .history import frame_from_step
 from .live import Live
@@ -56,7 +57,10 @@ def record(
 ) -> int:
     """Plan ``scene_path`` (``problem`` of it, for a set: :func:`~gpd_viz.importers.open_problem`) with
     ``planner``, write ``out`` and/or stream to ``live``; the exit status."""
+    guides = PRESETS[PLANNERS[planner].preset]
     try:
+        if out is not None:
+            check_writable(out, "--record", example="run.rrd")  # before the minutes of loading and planning
         scene = open_problem(scene_path, problem).problem.scene
         model = load_model(PLANNERS[planner].space, options, scene.robot)
         if options.steps is not None:
@@ -65,13 +69,18 @@ def record(
     except (SceneError, ProblemError, OSError, ValueError) as e:
         print(f"gpd_viz: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    guides = PRESETS[PLANNERS[planner].preset]
+    try:
+        stream = diffusion_steps(PLANNERS[planner], context, options, guides)  # checks the prior against the robot
+    except ValueError as e:
+        context.close()
+        print(f"gpd_viz: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     t0 = time.perf_counter()
     try:
-        # Opened first: an unwritable file fails before planning.
+        # Opened first: a file that cannot be written after all fails before planning.
         with Recorder(out, context, guides, live=live, name=run_name(scene, planner, options.seed)) as recorder:
             steps, frames = [], []
-            for step in diffusion_steps(PLANNERS[planner], context, options, guides):
+            for step in stream:
                 frame = frame_from_step(context, step)
                 recorder.log_step(frame)
                 steps.append(step)
