@@ -42,6 +42,7 @@ from .planners import (
     get_planner,
 )
 from .ray_cluster import init_ray
+from .writable import check_writable
 
 Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
@@ -624,7 +625,7 @@ def combine_runs(paths: list, renames: dict[str, dict[str, str]] | None = None) 
 def write_run(path, records: list[Record], options: dict) -> None:
     """``{"options": ..., "records": [...]}``, replacing ``path`` atomically."""
     path = Path(path)
-    tmp = path.with_suffix(".tmp")
+    tmp = path.with_name(path.name + ".tmp")  # the sibling that check_writable probes
     tmp.write_text(json.dumps({"options": options, "records": [r.to_dict() for r in records]}, indent=1))
     tmp.replace(path)
 
@@ -634,18 +635,16 @@ def resume_run(path: Path, options: dict) -> list[Record]:
 
     ValueError, naming the file, if it cannot be written, is not a ``bench --json`` file or was written with
     other options: its records would not be those of this run."""
+    check_writable(path, "--json", example="run.json")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         records, previous = read_run(path) if path.exists() else ([], None)
-        if previous is not None and previous != options:
-            changed = ", ".join(
-                f"{k}: {previous.get(k)} there, {v} here" for k, v in options.items() if previous.get(k) != v
-            )
-            raise ValueError(f"{path}: written with other options ({changed}); use another --json")
-        path.with_suffix(".tmp").write_text("")  # write_run's temporary file, as a test that the folder takes it
-        path.with_suffix(".tmp").unlink()
     except OSError as e:
-        raise ValueError(f"{path}: cannot write ({e.strerror or e})") from None
+        raise ValueError(f"{path}: cannot read ({e.strerror or e})") from None
+    if previous is not None and previous != options:
+        changed = ", ".join(
+            f"{k}: {previous.get(k)} there, {v} here" for k, v in options.items() if previous.get(k) != v
+        )
+        raise ValueError(f"{path}: written with other options ({changed}); use another --json")
     return records
 
 

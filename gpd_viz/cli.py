@@ -251,7 +251,8 @@ def _bench_setup(args: argparse.Namespace) -> tuple[list, Options, list]:
         samples=args.samples,
         seed=args.seed,
         rrt_time=args.rrt_time,
-        device=str(resolve_device(args.device, None)),  # train's check: a device torch does not know or this machine lacks
+        # train's check: a device torch does not know, or one this machine lacks, is refused
+        device=str(resolve_device(args.device, None)),
         checkpoints=checkpoint_paths(args.checkpoint, args.waypoint_checkpoint),
         steps=args.steps,
         clock=args.clock,

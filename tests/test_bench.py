@@ -335,8 +335,11 @@ def test_ray_address_without_ray_is_a_clear_error(tmp_path, capsys, monkeypatch)
 
 @pytest.mark.slow
 def test_ray_local_cluster_runs_the_tasks(tmp_path):
-    pytest.importorskip("ray")
-    records = bench(tmp_path, "--limit", "1", "--ray-address", "local")
+    ray = pytest.importorskip("ray")
+    try:
+        records = bench(tmp_path, "--limit", "1", "--ray-address", "local")
+    finally:
+        ray.shutdown()  # the cluster lives in this process: a later --ray-address would join it
     assert sorted(r["planner"] for r in records) == ["pd", "rrt-connect"]
     assert all(r["failure"] is None or not r["failure"].startswith("error") for r in records)
 
@@ -386,7 +389,8 @@ def test_bench_refuses_a_prior_for_another_robot_before_planning(tmp_path, capsy
 
 
 def test_ray_address_without_a_cluster_is_a_clear_error(capsys, monkeypatch):
-    pytest.importorskip("ray")
+    ray = pytest.importorskip("ray")
+    ray.shutdown()  # a cluster that another test left in this process would be joined, not refused
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     argv = ["--problems", str(CUBBY), "--limit", "1", "--planners", "rrt-connect", "--ray-address", "auto", "-q"]
     assert cli.main(["bench", *argv]) == 2
@@ -572,6 +576,17 @@ def test_records_written_before_the_levers_read_as_run_without_them(tmp_path):
     with pytest.raises(ValueError, match="refine_steps: 0 there, 32 here"):
         resume_run(path, run_options(Options()))
     assert resume_run(path, run_options(Options(refine_steps=0))) == []
+
+
+def test_a_json_that_cannot_be_written_is_refused_before_the_run(tmp_path):
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("")
+    with pytest.raises(ValueError, match=f"--json {a_file}/run.json: cannot write there \\({a_file} is a file"):
+        resume_run(a_file / "run.json", run_options(Options()))
+    with pytest.raises(ValueError, match=f"--json {tmp_path}: a folder; give the file to write, e.g. .*run.json"):
+        resume_run(tmp_path, run_options(Options()))
+    path = tmp_path / "new" / "run.json"
+    assert resume_run(path, run_options(Options())) == [] and path.parent.is_dir() and not list(path.parent.iterdir())
 
 
 def test_the_benchmark_does_not_import_the_app():

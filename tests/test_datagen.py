@@ -55,6 +55,13 @@ def test_other_options_refuse_to_mix(tmp_path):
         prepare(GenConfig(**{**SMALL.__dict__, "clock": "cpu"}), tmp_path)
 
 
+def test_resuming_says_which_files_are_not_the_sets(tmp_path, capsys):
+    prepare(SMALL, tmp_path)
+    (tmp_path / "shard_00001 (copy).npz").write_bytes(b"not a shard")
+    assert prepare(SMALL, tmp_path) == [0, 1]  # the copy stands for no shard: both are still to make
+    assert "shard_00001 (copy).npz is not named as a shard (shard_NNNNN.npz) or a part" in capsys.readouterr().err
+
+
 def test_set_made_before_the_clock_option_resumes_on_the_wall_clock(tmp_path):
     prepare(SMALL, tmp_path)
     meta = tmp_path / "dataset.json"

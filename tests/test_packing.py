@@ -147,17 +147,21 @@ def _one_shard_set(out, n=4):
     return out
 
 
-def test_a_file_not_named_as_a_shard_is_left_with_a_warning(tmp_path):
+@pytest.mark.parametrize("name", ["shard_abc.npz", "part_abc.npz", "part_000 copy.npz"])
+def test_a_file_not_named_as_a_shard_or_part_is_left_out_with_a_warning(tmp_path, name, capsys):
     out = _one_shard_set(tmp_path / "data")
-    stray = out / "shard_abc.npz"
+    stray = out / name
     stray.write_bytes((out / "shard_00000.npz").read_bytes())
     done = subprocess.run(
         [sys.executable, "-m", "gpd_viz", "pack", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0, done.stderr
-    assert f"warning: {stray} is not named as a shard (shard_NNNNN.npz); left alone" in done.stdout
+    warning = f"warning: {stray} is not named as a shard (shard_NNNNN.npz) or a part (part_NNN.npz); left out"
+    assert warning in done.stderr
     assert "part_000.npz: 4 trajectories of 1 shards" in done.stdout and stray.exists()
+    capsys.readouterr()
     assert len(load_dataset(out, "polynomial").x) == 4  # training reads the part, not the stray file
+    assert warning in capsys.readouterr().err  # and says so
 
 
 @pytest.mark.parametrize(

@@ -32,7 +32,7 @@ from ..clock import Clock
 from ..ray_cluster import init_ray
 from ..scene import MAX_FINGER_OPENING, RobotSetup
 from ..writable import check_writable
-from .packing import packed_shards, part_paths, read_part_arrays, shard_files, shard_index
+from .packing import packed_shards, part_paths, read_part_arrays, shard_files, shard_index, warn_stray
 
 FORMAT = "gpd_viz.dataset/1"
 
@@ -227,6 +227,7 @@ def prepare(config: GenConfig, out: Path) -> list[int]:
     meta.write_text(json.dumps(wanted, indent=2) + "\n")
     for stale in out.glob("*.tmp.npz"):  # a shard that was being written when a job died
         stale.unlink()
+    warn_stray(out)
     packed = packed_shards(out)
     dof = len(wanted["robot"]["joints"])
     return [k for k in range(config.shards) if k not in packed and not _readable(shard_path(out, k), dof)]

@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 import zipfile
 import zlib
 from pathlib import Path
@@ -38,16 +39,29 @@ PART_TRAJECTORIES = 100_000  # about 12 MB a part: under the repository's file l
 LEVELS = 65535
 
 
+# As the generator names a finished shard and pack a part: not shard_K.tmp.npz, one still being written
+# (renamed when done), nor a copy someone made (shard_abc.npz, part_003 copy.npz), which is not the set's.
+_SHARD_NAME = re.compile(r"shard_\d+\.npz")
+_PART_NAME = re.compile(r"part_\d+\.npz")
+
+
 def part_paths(folder: Path) -> list[Path]:
-    return sorted(p for p in Path(folder).glob("part_*.npz") if not p.name.endswith(".tmp.npz"))
-
-
-_SHARD_NAME = re.compile(r"shard_\d+\.npz")  # as the generator names a finished shard
+    return sorted(p for p in Path(folder).glob("part_*.npz") if _PART_NAME.fullmatch(p.name))
 
 
 def shard_files(folder: Path) -> list[Path]:
-    # Not shard_K.tmp.npz, a shard the generator is still writing (it renames it when done), nor other names.
     return sorted(p for p in Path(folder).glob("shard_*.npz") if _SHARD_NAME.fullmatch(p.name))
+
+
+def warn_stray(folder: Path) -> None:
+    """Say which files look like a shard or a part but are not named as one: they are left out, not read."""
+    folder = Path(folder)
+    for path in sorted([*folder.glob("shard_*.npz"), *folder.glob("part_*.npz")]):
+        if not (path.name.endswith(".tmp.npz") or _SHARD_NAME.fullmatch(path.name) or _PART_NAME.fullmatch(path.name)):
+            print(
+                f"warning: {path} is not named as a shard (shard_NNNNN.npz) or a part (part_NNN.npz); left out",
+                file=sys.stderr,
+            )
 
 
 def shard_index(path: Path) -> int:
@@ -157,10 +171,8 @@ def pack(folder: str | Path) -> list[Path]:
     if not (folder / "dataset.json").is_file():
         raise FileNotFoundError(f"{folder}/dataset.json not found: not a data set folder")
     done = packed_shards(folder)
+    warn_stray(folder)
     files = shard_files(folder)
-    for path in sorted(set(folder.glob("shard_*.npz")) - set(files)):
-        if not path.name.endswith(".tmp.npz"):  # e.g. a copy someone made: not the generator's to remake
-            print(f"warning: {path} is not named as a shard (shard_NNNNN.npz); left alone, not packed")
     for path in files:
         if shard_index(path) in done:
             path.unlink()

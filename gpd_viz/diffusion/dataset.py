@@ -96,7 +96,7 @@ def load_dataset(directory: str | Path, space: str, limit: int | None = None) ->
     """All shards of a data set folder as one tensor for ``space`` plus what the model card needs; with
     ``limit``, only the first ``limit`` trajectories (parts in order, then loose shards in order): a fixed
     subset for a data-size curve, which the shards that a running datagen adds later do not change."""
-    from ..data.packing import part_paths, read_part, shard_files, shard_index
+    from ..data.packing import part_paths, read_part, shard_files, shard_index, warn_stray
     from .denoiser import Space
 
     space = Space.parse(space, "space")
@@ -112,6 +112,7 @@ def load_dataset(directory: str | Path, space: str, limit: int | None = None) ->
         raise ValueError(f"{meta_path}: not valid JSON ({e})") from None
     if not isinstance(config, dict):
         raise ValueError(f"{meta_path}: expected a JSON object, got {type(config).__name__}")
+    warn_stray(directory)
     parts = part_paths(directory)
     found = [read_part(path) for path in parts]
     packed = {int(k) for part in found for k in part["shards"]}
