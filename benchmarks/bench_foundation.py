@@ -4,7 +4,8 @@
 
 1. FK + sphere signed distance + backward for 32 x 50 configurations against a
    10-obstacle scene (4 boxes, 3 cylinders, 3 spheres): median ms.
-2. The exact pybullet checker: microseconds per configuration (median of runs).
+2. The exact pybullet checker: microseconds per configuration (median of runs), and along free paths,
+   check_path against its one-sample-at-a-time reference, in turns.
 3. Sphere checker against pybullet on random configurations in the bundled scenes.
 """
 
@@ -13,12 +14,13 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from gpd_viz.collision import ExactChecker, SphereChecker, compare_with_exact
+from gpd_viz.collision import ExactChecker, SphereChecker, check_path_reference, compare_with_exact, densify
 from gpd_viz.robot import READY, Robot
 from gpd_viz.scene import Box, Cylinder, JointGoal, Scene, Sphere, load_scene
 
@@ -86,10 +88,29 @@ def main() -> None:
             for row in configs:
                 exact.config_problem(row)
             per_config.append((time.perf_counter() - t) / len(configs) * 1e6)
-    print(
-        f"exact checker (dresser, {len(scene.obstacles)} obstacles): {statistics.median(per_config):.0f} us/config "
-        "(median of 5 x 2000)"
-    )
+        print(
+            f"exact checker (dresser, {len(scene.obstacles)} obstacles): {statistics.median(per_config):.0f} us/config "
+            "(median of 5 x 2000)"
+        )
+        rng = np.random.default_rng(0)
+        paths: list[np.ndarray] = []
+        while len(paths) < 60:  # free paths: every sample is checked, none stops a check early
+            path = np.linspace(READY, np.array(READY) + rng.normal(0, 0.4, 7), 50)
+            if exact.check_path(path).valid:
+                paths.append(path)
+        samples = sum(len(densify(p)[0]) for p in paths)
+        times: dict[str, list[float]] = {"check_path": [], "reference": []}
+        for _ in range(5):
+            for name, check in (("check_path", exact.check_path), ("reference", partial(check_path_reference, exact))):
+                t = time.perf_counter()
+                for path in paths:
+                    check(path)
+                times[name].append((time.perf_counter() - t) / samples * 1e6)
+        fast, slow = statistics.median(times["check_path"]), statistics.median(times["reference"])
+        print(
+            f"check_path along {len(paths)} free paths ({samples} samples): {fast:.1f} us/sample, "
+            f"the reference {slow:.1f} ({slow / fast:.2f}x; medians of 5, in turns)"
+        )
 
     for name in ("dresser", "tabletop", "cubby"):
         scene = load_scene(ROOT / "scenes" / f"{name}.json")

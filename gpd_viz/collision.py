@@ -115,8 +115,10 @@ def densify(path: np.ndarray, max_step: float = MAX_STEP) -> tuple[np.ndarray, n
         raise ValueError(f"a path must have shape (H, joints), got {path.shape}")
     if len(path) == 1:
         return path.copy(), np.zeros(1, dtype=np.int64)
+    moves = np.abs(np.diff(path, axis=0)).max(axis=1)
+    moves[~np.isfinite(moves)] = 0  # one step to or from a waypoint that is not finite: the check stops at it
     # the 1e-9 keeps float noise (0.3 / 0.01 = 30.000000000000004) from adding a step
-    steps = np.maximum(np.ceil(np.abs(np.diff(path, axis=0)).max(axis=1) / max_step - 1e-9), 1).astype(np.int64)
+    steps = np.maximum(np.ceil(moves / max_step - 1e-9), 1).astype(np.int64)
     segment = np.repeat(np.arange(len(steps)), steps)
     offsets = np.arange(len(segment)) - np.repeat(np.cumsum(steps) - steps, steps)
     frac = (offsets / steps[segment])[:, None]
@@ -250,6 +252,11 @@ class ExactChecker:
                 return f"joint limit: {name} = {q[i]:.4f} outside [{self._lower[i]:.4f}, {self._upper[i]:.4f}]"
         return None
 
+    def within_limits(self, samples) -> np.ndarray:
+        """(...) bool: which configurations of ``samples`` (..., D) :meth:`limit_violation` passes."""
+        samples = np.asarray(samples, dtype=np.float64)
+        return ((samples >= self._lower - LIMIT_TOL) & (samples <= self._upper + LIMIT_TOL)).all(axis=-1)  # nan: False
+
     def collision(self, q) -> str | None:
         """Why configuration q (D,) collides, or None if it does not. Limits are not checked."""
         pb, c, body = self._pb, self.client, self.body
@@ -302,11 +309,26 @@ class ExactChecker:
         if path.ndim != 2 or path.shape[1] != self.robot.dof:
             raise ValueError(f"a path must have shape (H, {self.robot.dof}), got {path.shape}")
         samples, segment = densify(path, max_step)
-        for k, q in enumerate(samples):
-            problem = self.config_problem(q)
+        # config_problem at each sample in turn, with the limits checked for all samples at once: pybullet
+        # only sees the samples before the first one out of limits (or not finite)
+        outside = np.flatnonzero(~self.within_limits(samples))
+        first_out = int(outside[0]) if len(outside) else len(samples)
+        for k in range(min(first_out + 1, len(samples))):
+            q = samples[k]
+            problem = self.limit_violation(q) if k == first_out else self.collision(q)
             if problem:
                 return Verdict(False, problem, int(segment[k]), tuple(float(v) for v in q), k + 1)
         return Verdict(True, checked=len(samples))
+
+
+def check_path_reference(checker: ExactChecker, path, max_step: float = MAX_STEP) -> Verdict:
+    """:meth:`ExactChecker.check_path` the obvious way, ``config_problem`` at each densified sample in turn:
+    the reference that its batched limit check is tested and timed against."""
+    samples, segment = densify(np.asarray(path, dtype=np.float64), max_step)
+    for k, q in enumerate(samples):
+        if problem := checker.config_problem(q):
+            return Verdict(False, problem, int(segment[k]), tuple(float(v) for v in q), k + 1)
+    return Verdict(True, checked=len(samples))
 
 
 class SphereChecker:

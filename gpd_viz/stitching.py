@@ -123,6 +123,19 @@ def stitch_steps(
     h = candidates.shape[1]
     result = StitchResult(False, dof=candidates.shape[-1])
     verdicts: dict[tuple[int, int], WindowCheck] = {}
+    config_verdicts: dict[tuple[int, int], bool] = {}
+
+    def left() -> float:
+        """Seconds of the budget left; the failure is said once it is spent."""
+        remaining = time_limit - (clock.now() - t0)
+        if remaining <= 0 and not result.failure:
+            result.failure = f"stitching took over {time_limit:g} {'s' if clock is Clock.WALL else 'CPU s'}"
+        return remaining
+
+    def config_free(c: int, w: int) -> bool:  # a target may come up again in a later scan
+        if (c, w) not in config_verdicts:
+            config_verdicts[(c, w)] = checker.config_problem(candidates[c, w]) is None
+        return config_verdicts[(c, w)]
 
     def segment_check(c: int, k: int) -> WindowCheck:
         if (c, k) not in verdicts:
@@ -135,8 +148,7 @@ def stitch_steps(
 
     current, k, first = int(np.argmin(costs)), 0, 0
     while k < h - 1:
-        if clock.now() - t0 > time_limit:
-            result.failure = f"stitching took over {time_limit:g} {'s' if clock is Clock.WALL else 'CPU s'}"
+        if left() <= 0:
             break
         check = segment_check(current, k)
         result.checks.append(check)
@@ -155,7 +167,9 @@ def stitch_steps(
             candidates,
             current,
             k,
+            config_free,
             window_free,
+            left,
             result,
             local_time=local_time,
             max_attempts=max_attempts,
@@ -186,7 +200,9 @@ def _stitch_from(
     candidates: np.ndarray,
     current: int,
     k: int,
+    config_free: Callable[[int, int], bool],
     window_free: Callable[[int, int], bool],
+    left: Callable[[], float],
     result: StitchResult,
     *,
     local_time: float,
@@ -196,10 +212,11 @@ def _stitch_from(
 ) -> Generator[StitchAttempt | Segment, None, tuple[int, int] | None]:
     """Stitch from candidate ``current``'s waypoint ``k`` to a waypoint further along on another candidate
     whose window is free, nearest first: yield each attempt and the stitch that works, and return its target
-    (candidate, waypoint); or return None, with ``result.failure`` saying why."""
+    (candidate, waypoint); or return None, with ``result.failure`` saying why. The scan and each local
+    plan stay within the stitch's budget (``left``: its seconds left)."""
     m, h, _ = candidates.shape
     position = candidates[current, k]
-    others = np.array([c for c in range(m) if c != current])
+    others = np.delete(np.arange(m), current)
     later = np.arange(k + 1, h)
     if len(others) == 0 or len(later) == 0:
         result.failure = f"candidate {current} collides at waypoint {k} and there is nothing to stitch to"
@@ -208,11 +225,15 @@ def _stitch_from(
     order = np.argsort(np.linalg.norm(grid - position, axis=-1), axis=None)
     tried = 0
     for flat in order:
+        remaining = left()
+        if remaining <= 0:
+            return None
         c, w = int(others[flat // len(later)]), int(later[flat % len(later)])
-        if checker.config_problem(candidates[c, w]) is not None or not window_free(c, w):
+        if not config_free(c, w) or not window_free(c, w):
             continue
         tried += 1
-        local = plan(checker, position, candidates[c, w], local_time, seed=seed + len(result.attempts), clock=clock)
+        budget = min(local_time, remaining)
+        local = plan(checker, position, candidates[c, w], budget, seed=seed + len(result.attempts), clock=clock)
         attempt = StitchAttempt(
             from_config=position, target=(c, w), success=local.solved, time_s=local.time_s, failure=local.failure
         )

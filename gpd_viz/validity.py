@@ -99,14 +99,16 @@ def paths_pass(checker: ExactChecker, paths: np.ndarray) -> np.ndarray:
         raise ValueError(f"paths must have shape (M, H, {d}), got {paths.shape}")
     verdicts: dict[bytes, bool] = {}
 
-    def free(q: np.ndarray) -> bool:
+    def free(q: np.ndarray) -> bool:  # of collisions: the limits are checked for all configurations at once
         key = q.tobytes()
         if key not in verdicts:
-            verdicts[key] = checker.config_problem(q) is None
+            verdicts[key] = checker.collision(q) is None
         return verdicts[key]
 
     # pybullet judges one configuration per call: these loops are its batch.
-    passed = np.array([all(free(q) for q in path) for path in paths], dtype=bool)
+    inside = checker.within_limits(paths).all(axis=1)
+    passed = np.array([inside[m] and all(free(q) for q in path) for m, path in enumerate(paths)], dtype=bool)
     for m in np.flatnonzero(passed):
-        passed[m] = all(free(q) for q in densify(paths[m])[0])
+        samples = densify(paths[m])[0]
+        passed[m] = checker.within_limits(samples).all() and all(free(q) for q in samples)
     return passed

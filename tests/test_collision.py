@@ -3,7 +3,14 @@ import pytest
 import torch
 
 from conftest import SCENES
-from gpd_viz.collision import MAX_STEP, ExactChecker, SphereChecker, compare_with_exact, densify
+from gpd_viz.collision import (
+    MAX_STEP,
+    ExactChecker,
+    SphereChecker,
+    check_path_reference,
+    compare_with_exact,
+    densify,
+)
 from gpd_viz.robot import FINE_SPHERES_FILE, READY, SPHERES_FILE, Robot
 from gpd_viz.scene import Box, JointGoal, Scene, load_scene
 
@@ -74,6 +81,25 @@ def test_check_path_reports_first_bad_waypoint():
         assert checker.collision(before) is None  # it is the first bad sample
         ok = checker.check_path(path[:2])
         assert ok.valid and ok.checked == round(0.3 / MAX_STEP) + 1
+
+
+def test_check_path_gives_the_verdict_of_a_sample_by_sample_check():
+    """Paths through the dresser that collide, leave the joint limits (before, after or without a
+    collision) or hold a nan: the batched limit check gives the same verdict, sample and count."""
+    rng = np.random.default_rng(0)
+    with ExactChecker(load_scene(SCENES / "dresser.json")) as checker:
+        lower, upper = checker._lower, checker._upper
+        paths = [np.linspace(rng.uniform(lower, upper), rng.uniform(lower, upper), 5) for _ in range(40)]
+        paths += [np.linspace(READY, np.array(READY) + rng.normal(0, 1.5, 7), 6) for _ in range(40)]
+        with_nan = np.linspace(READY, np.array(READY) + 0.5, 4)
+        with_nan[2, 3] = np.nan
+        paths.append(with_nan)
+        verdicts = [checker.check_path(p) for p in paths]
+        for path, v in zip(paths, verdicts):
+            assert repr(v) == repr(check_path_reference(checker, path))  # repr: nan equals nan
+        reasons = [v.reason or "" for v in verdicts]
+        assert sum(r.startswith("joint limit") for r in reasons) >= 10 and "joint values are not finite" in reasons
+        assert sum("collides" in r or "self-collision" in r for r in reasons) >= 10 and any(v.valid for v in verdicts)
 
 
 def test_finger_opening_changes_the_verdict():

@@ -40,6 +40,21 @@ def test_stitch_steps_stream_records_and_report_failure():
         assert isinstance(records[-1], Segment) or not records[-1].valid
 
 
+def test_the_search_for_a_target_stays_within_the_stitch_budget():
+    """Every waypoint of the other candidates is out of the joint limits, so the nearest-first scan for a
+    target would go through all 4,999 x 49 of them; the budget stops it, and says so."""
+    with ExactChecker(wall_scene()) as checker:
+        straight = np.linspace(READY, GOAL, 50)
+        beyond = straight + np.array([10.0, 0, 0, 0, 0, 0, 0])
+        candidates = np.concatenate([straight[None], np.repeat(beyond[None], 4999, axis=0)])
+        costs = np.r_[0.0, np.ones(4999)]
+        result = stitch(checker, candidates, costs, time_limit=0.02)
+        assert not result.success and result.failure == "stitching took over 0.02 s"
+        assert result.attempts == [] and result.time_s < 0.5
+        unbounded = stitch(checker, candidates[:50], costs[:50], time_limit=60.0)  # the scan, run to its end
+        assert unbounded.failure == "no stitch from candidate 0 at waypoint 5 (0 attempts)", unbounded.failure
+
+
 def test_free_candidate_is_one_segment():
     with ExactChecker(wall_scene()) as checker:
         detour = resample(plan(checker, READY, GOAL, time_limit=5.0, seed=3).path, 50)

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from conftest import SCENES
 from gpd_viz.collision import ExactChecker
 from gpd_viz.robot import READY
-from gpd_viz.scene import scene_from_dict
+from gpd_viz.scene import load_scene, scene_from_dict
 from gpd_viz.validity import paths_pass
 
 
@@ -37,6 +38,17 @@ def test_paths_pass_matches_check_path_and_checks_between_waypoints():
         passed = paths_pass(checker, paths)
         expected = [checker.check_path(p).valid for p in paths]
     assert passed.tolist() == expected == [False, True, False]
+
+
+def test_paths_pass_matches_check_path_on_random_paths_of_a_real_scene():
+    rng = np.random.default_rng(0)
+    with ExactChecker(load_scene(SCENES / "dresser.json")) as checker:
+        lower, upper = checker.robot.lower.double().numpy(), checker.robot.upper.double().numpy()
+        paths = [np.linspace(READY, np.array(READY) + rng.normal(0, s, 7), 6) for s in [0.3] * 40 + [1.5] * 40]
+        paths += [np.linspace(rng.uniform(lower, upper), rng.uniform(lower, upper), 6) for _ in range(20)]
+        expected = [checker.check_path(p).valid for p in paths]
+        assert paths_pass(checker, np.stack(paths)).tolist() == expected
+    assert 10 <= sum(expected) <= 90  # both verdicts are well represented
 
 
 def test_paths_pass_wants_a_batch_of_paths():
