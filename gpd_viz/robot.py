@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -123,8 +124,53 @@ def _kinematics_only(urdf: bytes) -> tuple[str, list[str]]:
         raise ValueError(f"not XML ({e})") from None
     for child in [c for c in root if c.tag in ("transmission", "gazebo")]:
         root.remove(child)
+    _check_tree(root)
     continuous = [j.get("name", "?") for j in root.iter("joint") if j.get("type") == "continuous"]
     return ET.tostring(root, encoding="unicode"), continuous
+
+
+def _check_tree(root) -> None:
+    """ValueError, naming the link or joint, for a URDF whose links do not form one tree, or whose joint
+    axes and origins are not finite: the parser drops such joints, or fails deep inside, without a name."""
+    links = [link.get("name") for link in root.findall("link")]
+    repeated = sorted({n for n in links if links.count(n) > 1})
+    if repeated:
+        raise ValueError(f"link {repeated[0]!r} is defined twice")
+    parent_of: dict[str, str] = {}
+    for joint in root.findall("joint"):
+        name = joint.get("name", "?")
+        ends = {}
+        for end in ("parent", "child"):
+            element = joint.find(end)
+            ends[end] = None if element is None else element.get("link")
+            if ends[end] not in links:
+                raise ValueError(f"joint {name!r}: {end} link {ends[end]!r} is not defined")
+        if ends["child"] in parent_of:
+            raise ValueError(f"link {ends['child']!r} is the child of two joints (a loop, or a second parent)")
+        parent_of[ends["child"]] = ends["parent"]
+        for tag, attribute in (("axis", "xyz"), ("origin", "xyz"), ("origin", "rpy")):
+            element = joint.find(tag)
+            if element is None or element.get(attribute) is None:
+                continue
+            try:
+                values = [float(v) for v in element.get(attribute).split()]
+            except ValueError:
+                values = []
+            if len(values) != 3 or not all(math.isfinite(v) for v in values):
+                raise ValueError(
+                    f"joint {name!r}: {tag} {attribute} must be 3 finite numbers, got {element.get(attribute)!r}"
+                )
+            if tag == "axis" and joint.get("type") != "fixed" and not any(values):
+                raise ValueError(f"joint {name!r}: axis must not be zero")
+    for link in links:  # a loop leaves no root above its links
+        seen, k = {link}, link
+        while k in parent_of:
+            k = parent_of[k]
+            if k in seen:
+                raise ValueError(f"the joints form a loop through link {k!r}")
+            seen.add(k)
+    if not parent_of:
+        raise ValueError("no joint: not an arm the planner can move")
 
 
 def _ignore(message: str) -> None:
@@ -150,6 +196,9 @@ def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], Chain]:
         raise FileNotFoundError(f"{urdf}: cannot read robot URDF ({e.strerror or e})") from None
     try:
         text, continuous = _kinematics_only(data)
+    except ValueError as e:
+        raise ValueError(f"{urdf}: {e}") from None
+    try:
         chain = pk.build_chain_from_urdf(text).to(dtype=torch.float64)
     except Exception as e:  # the parser's own errors have no common base
         raise ValueError(f"{urdf}: cannot read the URDF's kinematic tree ({type(e).__name__}: {e})") from None
@@ -169,8 +218,12 @@ def _read_tree(urdf: str) -> tuple[tuple[_Frame, ...], Chain]:
         arm_index = -1
         if kind == "revolute":
             limits = tuple(float(v) for v in joint.limits) if joint.limits is not None else (-np.inf, np.inf)
-            if not all(np.isfinite(limits)) or limits[0] >= limits[1]:
+            if not all(np.isfinite(limits)):
                 raise ValueError(f"{urdf}: joint {joint.name!r} has no finite range (limits {limits})")
+            if limits[0] >= limits[1]:
+                raise ValueError(
+                    f"{urdf}: joint {joint.name!r}: lower limit {limits[0]} is not below upper {limits[1]}"
+                )
             arm_index = len(joints)
             joints.append((joint.name, limits, len(frames)))
         elif kind == "prismatic":
@@ -231,6 +284,13 @@ class _SphereSet:
         self.cluster += cluster
 
 
+def _finite(value) -> float:
+    """A sphere file's number: a JSON number (not a string or a boolean) that is finite."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{value!r} is not a finite number")
+    return float(value)
+
+
 def _load_spheres(path: Path, names: list[str], fixed: set[str]) -> tuple[_SphereSet, _SphereSet, bool]:
     """The obstacle and self spheres of a sphere file (:mod:`gpd_viz.sphere_fit`), cluster labels unique
     across links, and whether the two sets are the same spheres. Links in ``fixed`` (not moved by any joint)
@@ -252,12 +312,12 @@ def _load_spheres(path: Path, names: list[str], fixed: set[str]) -> tuple[_Spher
             if key == "obstacle_spheres" and link in fixed:
                 continue
             try:
-                centers = [[float(v) for v in sp["center"]] for sp in spheres]
-                radii = [float(sp["radius"]) for sp in spheres]
+                centers = [[_finite(v) for v in sp["center"]] for sp in spheres]
+                radii = [_finite(sp["radius"]) for sp in spheres]
                 labels = [int(sp.get("cluster", 0)) for sp in spheres]
-            except (KeyError, TypeError, ValueError) as e:
+            except (KeyError, TypeError, ValueError, OverflowError) as e:
                 raise ValueError(
-                    f"{path}: {key}[{link!r}]: each sphere needs a center [x, y, z] and a radius ({e})"
+                    f"{path}: {key}[{link!r}]: each sphere needs a center [x, y, z] and a radius, finite numbers ({e})"
                 ) from None
             if any(len(c) != 3 for c in centers) or any(not r > 0 for r in radii):
                 raise ValueError(f"{path}: {key}[{link!r}]: a centre is not 3 numbers or a radius is not positive")
@@ -265,6 +325,8 @@ def _load_spheres(path: Path, names: list[str], fixed: set[str]) -> tuple[_Spher
             out.add(names.index(link), centers, radii, [base + k for k in labels])
         sets.append(out)
     obstacle, self_set = sets
+    if not obstacle.radius:
+        raise ValueError(f"{path}: obstacle_spheres: no sphere on a link that a joint moves")
     moving_self = [
         (f, c, r) for f, c, r in zip(self_set.frame, self_set.center, self_set.radius) if names[f] not in fixed
     ]

@@ -74,9 +74,10 @@ def prepare_robot(
     estimate its self-collision pairs and write the folder ``out``. ValueError names what the URDF lacks."""
     from .collision import self_collision_pairs
     from .robot import Robot, read_chain
-    from .sphere_fit import fit_robot, format_report, report, sphere_document
+    from .sphere_fit import check_excess, fit_robot, format_report, report, sphere_document
 
     urdf = Path(urdf)
+    check_excess(excess)
     chain = read_chain(urdf)  # refuses, by name, an arm the planner cannot move
     out.mkdir(parents=True, exist_ok=True)
     log(f"{urdf.name}: {chain.dof} joints ({', '.join(chain.joints)}), fitting collision spheres")
@@ -134,9 +135,16 @@ def load_card(folder: str | Path) -> RobotCard:
         raise ValueError(f"{path}: joints {list(joints)} are not {urdf.name}'s {list(chain.joints)}; prepare it again")
     if not (folder / SPHERES).is_file():
         raise FileNotFoundError(f"{folder / SPHERES} not found: prepare the robot again")
-    ready = tuple(float(v) for v in field("ready", list))
+    ready = tuple(field("ready", list))
     if len(ready) != len(joints):
         raise ValueError(f"{path}: ready: {len(ready)} values for {len(joints)} joints")
+    for i, (value, name, (low, high)) in enumerate(zip(ready, joints, chain.limits)):
+        # ready seeds IK and the data's neutral poses: it must be a pose of the arm
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
+            raise ValueError(
+                f"{path}: ready[{i}]: must be a number within {name}'s limits [{low}, {high}], got {value!r}"
+            )
+    ready = tuple(float(v) for v in ready)
     return RobotCard(
         folder=folder,
         name=field("name", str),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,9 @@ from typing import Any
 FORMAT = "gpd_viz.scene/1"
 ARM_DOF = 7
 DEFAULT_FINGER_OPENING = 0.04  # per finger joint: the URDF's upper limit, hand fully open
+# Scenes are in metres and radians: a larger value is a slip of units or an overflow, and pybullet's
+# geometry loses its precision long before 1e100 (a box of that size collides with nothing).
+MAX_MAGNITUDE = 1e4
 MAX_FINGER_OPENING = 0.1  # per finger joint: the most a scene may ask for (from 0)
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")  # held at the finger opening
 
@@ -135,9 +139,16 @@ class _Reader:
     def number(self, value: Any, path: str, positive: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(path, f"must be a number, got {_kind(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            raise self.fail(
+                path, f"must be at most {MAX_MAGNITUDE:g} in size, got an integer too large for a float"
+            ) from None
         if not math.isfinite(value):
             raise self.fail(path, f"must be finite, got {value}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise self.fail(path, f"must be at most {MAX_MAGNITUDE:g} in size (metres or radians), got {value:g}")
         if positive and value <= 0:
             raise self.fail(path, f"must be positive, got {value}")
         return value
@@ -349,15 +360,32 @@ def read_text(path: str | Path) -> str:
         raise SceneError(str(path), "", f"cannot be read: {e.strerror or e}") from None
 
 
+class _RepeatedKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    """A JSON object's pairs as a dict; a key given twice is refused (json would keep the last, silently)."""
+    data = dict(pairs)
+    if len(data) < len(pairs):
+        repeated = next(k for k, n in Counter(k for k, _ in pairs).items() if n > 1)
+        raise _RepeatedKey(f"the key {repeated!r} is given twice in one object")
+    return data
+
+
 def load_scene(path: str | Path) -> Scene:
     """Read and check a scene JSON file."""
     text = read_text(path)
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as e:
         raise SceneError(str(path), "", f"invalid JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
     except RecursionError:  # the parser recurses once a nested list or object
         raise SceneError(str(path), "", "invalid JSON: nested too deeply") from None
+    except _RepeatedKey as e:
+        raise SceneError(str(path), "", f"invalid JSON: {e}") from None
+    except ValueError:  # Python's limit on the digits of an integer it converts (4,300)
+        raise SceneError(str(path), "", "invalid JSON: a number with thousands of digits") from None
     return scene_from_dict(data, source=str(path))
 
 

@@ -29,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from .writable import check_writable
+
 EXCESS = 0.01  # m: how far an obstacle sphere may reach past its link's hull
 COVER_POINTS = 6000  # surface samples per link that the obstacle spheres must cover
 CANDIDATES = 6000  # interior candidate centres per link
@@ -241,11 +243,23 @@ def excess_of(hull: trimesh.Trimesh, balls: list[Ball], directions: int = 600) -
     return float(trimesh.proximity.closest_point(hull, points)[1].max())
 
 
+MAX_EXCESS = 0.1  # m: past this the spheres stand for a far larger arm than the URDF's
+
+
+def check_excess(excess: float | None) -> None:
+    """ValueError unless ``excess`` is None (the coarse set) or a reach the fit can meet."""
+    if excess is not None and not PAD < excess <= MAX_EXCESS:  # nan compares false: refused too
+        raise ValueError(
+            f"--excess: must be more than {PAD} and at most {MAX_EXCESS} m (0.01: 1 cm past the hulls), got {excess}"
+        )
+
+
 def fit_robot(
     urdf: Path, excess: float | None = EXCESS, self_counts: dict[str, int] | None = None
 ) -> dict[str, dict[str, list[Ball]]]:
     """Both sets for every link with a collision mesh: ``{"obstacle": {link: balls}, "self": {link: balls}}``.
     With ``excess`` None the obstacle set is the coarse self set."""
+    check_excess(excess)
     hulls = collision_hulls(urdf)
     counts = self_counts or {}
     unknown = sorted(set(counts) - set(hulls))
@@ -331,11 +345,15 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--out is needed with a URDF of your own")
     else:
         urdf, out, counts = args.urdf, args.out, None
-    sets = fit_robot(urdf, excess, counts)
-    text = format_report(report(urdf, sets))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(sphere_document(urdf, sets, excess), indent=1) + "\n")
-    out.with_suffix(".txt").write_text(text + "\n")
+    try:
+        check_excess(excess)
+        check_writable(out, "--out", example="spheres.json")  # before minutes of fitting
+        sets = fit_robot(urdf, excess, counts)
+        text = format_report(report(urdf, sets))
+        out.write_text(json.dumps(sphere_document(urdf, sets, excess), indent=1) + "\n")
+        out.with_suffix(".txt").write_text(text + "\n")
+    except (ValueError, OSError) as e:
+        parser.exit(2, f"error: {e}\n")
     print(text)
     print(f"wrote {out} and {out.with_suffix('.txt')}")
 

@@ -214,6 +214,18 @@ def test_record_refuses_a_folder_and_a_path_under_a_file(tmp_path):
         assert result.stderr.strip().splitlines() == [f"gpd_viz: error: --record {out}: {message}"]
 
 
+def test_a_goal_out_of_reach_is_named_with_its_file(tmp_path):
+    data = json.loads((ROOT / "scenes" / "dresser.json").read_text())
+    data["goal"] = {"position": [5.0, 5.0, 5.0], "quaternion_xyzw": [1.0, 0.0, 0.0, 0.0]}
+    scene, out = tmp_path / "far.json", tmp_path / "x.rrd"
+    scene.write_text(json.dumps(data))
+    result = app("--scene", str(scene), "--headless", "--record", str(out), timeout=300)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1, result.stderr
+    assert lines[0].startswith(f"gpd_viz: error: {scene}: goal: no IK solution for panda_hand at position [5.0"), lines
+    assert not out.exists()
+
+
 def test_a_prior_for_another_robot_exits_2_before_the_recording(tmp_path):
     out, iiwa = tmp_path / "x.rrd", ROOT / "checkpoints" / "gpd_iiwa.pt"
     dresser = str(ROOT / "scenes" / "dresser.json")

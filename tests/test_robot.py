@@ -1,4 +1,5 @@
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -212,8 +213,39 @@ def test_a_urdf_the_planner_cannot_use_is_named(tmp_path):
         read_chain(fixed)
     broken = tmp_path / "broken.urdf"
     broken.write_text(text[: len(text) // 2])
-    with pytest.raises(ValueError, match="broken.urdf: cannot read the URDF's kinematic tree"):
+    with pytest.raises(ValueError, match="broken.urdf: not XML"):
         read_chain(broken)
+    joint2 = text[text.index('<parent link="link1"/>') : text.index('<axis xyz="0 0 1"/>', text.index("joint2"))]
+    loop = '<joint name="back" type="fixed"><parent link="link3"/><child link="link1"/></joint></robot>'
+    limits = 'lower="-2.059" upper="2.0944"'
+    cases = [
+        (
+            "orphan",
+            joint2,
+            joint2.replace('parent link="link1"', 'parent link="lX"'),
+            "joint 'joint2': parent link 'lX'",
+        ),
+        ("loop", "</robot>", loop, "link 'link1' is the child of two joints"),
+        ("twice", "</robot>", '<link name="link2"/></robot>', "link 'link2' is defined twice"),
+        ("axis", '<axis xyz="0 0 1"/>', '<axis xyz="0 0 0"/>', "joint 'joint1': axis must not be zero"),
+        (
+            "origin",
+            joint2,
+            joint2.replace('xyz="0 0 0"', 'xyz="nan 0 0"'),
+            "joint 'joint2': origin xyz must be 3 finite",
+        ),
+        ("reversed", limits, 'lower="2.0944" upper="-2.059"', "joint 'joint2': lower limit 2.0944 is not below upper"),
+    ]
+    for name, old, new, words in cases:
+        assert old in text
+        bad = tmp_path / f"{name}.urdf"
+        bad.write_text(text.replace(old, new, 1))
+        with pytest.raises(ValueError, match=f"{name}.urdf: {words}"):
+            read_chain(bad)
+    alone = tmp_path / "alone.urdf"
+    alone.write_text('<robot name="alone"><link name="base"/></robot>')
+    with pytest.raises(ValueError, match="alone.urdf: no joint: not an arm the planner can move"):
+        read_chain(alone)
     # Two arms on one base: revolute joints on two branches.
     panda = panda_urdf_path().read_text()
     extra = (
@@ -290,6 +322,33 @@ def test_a_scene_whose_robot_does_not_fit_names_the_field(change, field, message
     assert (error.value.source, error.value.field) == ("bad.json", field)
 
 
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (lambda d: d["obstacle_spheres"]["panda_link3"][0].update(center=[math.nan, 0, 0]), "nan is not a finite"),
+        (lambda d: d["obstacle_spheres"]["panda_link3"][0].update(radius=math.inf), "inf is not a finite"),
+        (lambda d: d["self_spheres"]["panda_link3"][0].update(radius="0.05"), "'0.05' is not a finite"),
+        (lambda d: d["obstacle_spheres"]["panda_link3"][0].update(center=[True, 0, 0]), "True is not a finite"),
+        (lambda d: d["obstacle_spheres"]["panda_link3"][0].update(radius=10**400), "int too large"),
+        (
+            lambda d: d.update(obstacle_spheres={"panda_link0": d["obstacle_spheres"]["panda_link0"]}),
+            "obstacle_spheres: no sphere on a link that a joint moves",
+        ),
+    ],
+)
+def test_a_sphere_file_of_bad_numbers_is_named_with_its_link(tmp_path, change, words):
+    from gpd_viz.robot import scene_robot
+    from gpd_viz.scene import SceneError, scene_from_dict
+
+    data = json.loads(SPHERES_FILE.read_text())
+    change(data)
+    (tmp_path / "bad.json").write_text(json.dumps(data))
+    with pytest.raises(SceneError, match=words) as error:
+        scene_robot(scene_from_dict(arm_scene(spheres=str(tmp_path / "bad.json"))))
+    link = "" if "no sphere" in words else "panda_link3"
+    assert f"{tmp_path / 'bad.json'}: " in str(error.value) and link in str(error.value), str(error.value)
+
+
 def test_another_arms_scene_takes_its_joint_count_and_draws(tmp_path):
     """The xArm6 in a scene: 6 joint values, its own sphere file; the viewer's joint vector for it."""
     from gpd_viz.robot import scene_robot
@@ -326,7 +385,7 @@ def hand_made_card(folder: Path) -> Path:
         "joints": list(chain.joints),
         "tool_link": chain.tool_link,
         "fingers": [],
-        "ready": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+        "ready": [0.1, 0.2, -0.3, 0.4, 0.5, 0.6],
     }
     (folder / CARD).write_text(json.dumps(card))
     return folder
@@ -344,7 +403,7 @@ def test_a_scene_takes_a_prepared_robot_by_its_folder(tmp_path):
     loaded = load_scene(tmp_path / "scene.json")  # the card named relative to the scene's folder
     assert (loaded.robot.urdf, loaded.robot.spheres) == (str(card.urdf), str(card.spheres))
     robot = scene_robot(loaded)
-    assert robot.dof == 6 and robot.ready == card.ready == (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)  # the card's, not mid-limits
+    assert robot.dof == 6 and robot.ready == card.ready == (0.1, 0.2, -0.3, 0.4, 0.5, 0.6)  # the card's, not mid-limits
     assert scene_from_dict(scene_to_dict(loaded), source=loaded.source) == loaded
     assert robot_record(loaded.robot) == {"urdf": "pybullet_data:" + XARM6, "joints": list(card.joints)}
 
@@ -363,6 +422,10 @@ def test_a_card_that_does_not_fit_is_named(tmp_path):
     (folder / CARD).write_text(json.dumps({**card, "ready": [0.0]}))
     with pytest.raises(ValueError, match="ready: 1 values for 6 joints"):
         load_card(folder)
+    for value, shown in ((None, "None"), (float("nan"), "nan"), (100.0, "100.0"), (True, "True"), ("0", "'0'")):
+        (folder / CARD).write_text(json.dumps({**card, "ready": [value] + card["ready"][1:]}))
+        with pytest.raises(ValueError, match=rf"robot.json: ready\[0\]: must be a number within .*, got {shown}$"):
+            load_card(folder)
     (folder / CARD).write_text("{ not json")
     with pytest.raises(ValueError, match="robot.json: not a readable card"):
         load_card(folder)

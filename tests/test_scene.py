@@ -88,6 +88,13 @@ def test_pose_goal_and_quaternion_normalised():
         (lambda d: d["obstacles"][0].update(colour="red"), "obstacles[0]", "colour"),
         (lambda d: d.update(start=[0] * 6), "start", "7 numbers, got 6"),
         (lambda d: d.update(start=[0] * 6 + [math.inf]), "start[6]", "finite"),
+        (lambda d: d.update(start=[10**400] + [0] * 6), "start[0]", "an integer too large for a float"),
+        (lambda d: d["obstacles"][0].update(size=[1e200, 1, 1]), "obstacles[0].size[0]", "at most 10000 in size"),
+        (  # its squares would overflow, and the quaternion would come out zero: a box that rotates nothing
+            lambda d: d["obstacles"][0].update(quaternion_xyzw=[1e308, 1e308, 0, 0]),
+            "obstacles[0].quaternion_xyzw[0]",
+            "at most 10000 in size",
+        ),
         (lambda d: d.update(goal={"joints": [0] * 8}), "goal.joints", "7 numbers, got 8"),
         (lambda d: d.update(goal={"pose": 1}), "goal", "joints"),
         (lambda d: d.update(goal={"position": [0, 0, 0]}), "goal.quaternion_xyzw", "missing"),
@@ -130,6 +137,8 @@ def test_bad_files(tmp_path):
         "latin1.json": '{"name": "caf\xe9"}'.encode("latin-1"),
         "list.json": b"[1, 2]",
         "deep.json": b"[" * 100_000,
+        "digits.json": b'{"start": [1' + b"0" * 5000 + b"]}",
+        "twice.json": b'{"start": [0, 0, 0, 0, 0, 0, 0], "goal": {"joints": [0, 0, 0, 0, 0, 0, 0]}, "start": []}',
     }
     messages = {}
     for name, content in cases.items():
@@ -144,6 +153,8 @@ def test_bad_files(tmp_path):
     assert "not UTF-8" in messages["latin1.json"]
     assert "top level must be an object" in messages["list.json"]
     assert "invalid JSON: nested too deeply" in messages["deep.json"]
+    assert "invalid JSON: a number with thousands of digits" in messages["digits.json"]
+    assert "invalid JSON: the key 'start' is given twice in one object" in messages["twice.json"]
     with pytest.raises(SceneError, match="is a directory"):
         load_scene(tmp_path)
 

@@ -4,6 +4,8 @@ its bounds on any URDF's meshes, and names what is wrong with a URDF it cannot f
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +13,7 @@ import pybullet_data
 import pytest
 import trimesh
 
+from gpd_viz import cli
 from gpd_viz.robot import FINE_SPHERES_FILE, SPHERES_FILE, panda_urdf_path
 from gpd_viz.sphere_fit import (
     EXCESS,
@@ -105,3 +108,29 @@ def test_bad_urdfs_are_named(tmp_path):
     )
     with pytest.raises(ValueError, match="link 'a': cannot load collision mesh .*nope.obj"):
         collision_hulls(missing)
+
+
+@pytest.mark.parametrize("excess", [-0.01, 0.0, 0.0005, float("nan"), float("inf"), 5.0])
+def test_an_excess_the_fit_cannot_meet_is_refused_before_fitting(excess, tmp_path):
+    """At or under the spheres' pad no candidate covers a point, and the fit would never end; past 0.1 m the
+    spheres stand for another arm. Both the fit and `robot prepare` refuse it before any work."""
+    with pytest.raises(ValueError, match=rf"--excess: must be more than 0.0005 and at most 0.1 m .*got {excess}"):
+        fit_robot(panda_urdf_path(), excess)
+    code = cli.main(["robot", "prepare", str(panda_urdf_path()), "--out", str(tmp_path / "r"), "--excess", str(excess)])
+    assert code == 2 and not (tmp_path / "r").exists()
+
+
+def test_the_fit_command_reports_bad_input_in_one_line(tmp_path):
+    def fit(*args: str) -> subprocess.CompletedProcess:
+        command = [sys.executable, "-m", "gpd_viz.sphere_fit", *args]
+        return subprocess.run(command, capture_output=True, text=True, timeout=120)
+
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot><link")
+    for args, words in (
+        ([str(broken), "--out", str(tmp_path / "s.json")], f"error: {broken}: cannot read the URDF"),
+        ([str(panda_urdf_path()), "--out", str(tmp_path), "--excess", "0.01"], f"error: --out {tmp_path}: a folder"),
+        ([str(panda_urdf_path()), "--out", str(tmp_path / "s.json"), "--excess", "nan"], "error: --excess: must be"),
+    ):
+        done = fit(*args)
+        assert done.returncode == 2 and done.stderr.startswith(words) and "Traceback" not in done.stderr, done.stderr

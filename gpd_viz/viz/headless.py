@@ -65,9 +65,13 @@ def record(
         model = load_model(PLANNERS[planner].space, options, scene.robot)
         if options.steps is not None:
             respaced(model.schedule, options.steps)  # says so now if --steps exceeds the model's T
-        context = Context.build(scene, device=options.device, seed=options.seed)  # the seed bench gives its IK
     except (SceneError, ProblemError, OSError, ValueError) as e:
         print(f"gpd_viz: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        context = Context.build(scene, device=options.device, seed=options.seed)  # the seed bench gives its IK
+    except ValueError as e:  # the scene's start or goal: named with its file, as check names it
+        print(f"gpd_viz: error: {scene.source or scene_path}: {e}", file=sys.stderr)
         return EXIT_USAGE
     try:
         stream = diffusion_steps(PLANNERS[planner], context, options, guides)  # checks the prior against the robot
