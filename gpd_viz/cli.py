@@ -43,6 +43,9 @@ def _check(args: argparse.Namespace) -> int:
         except SceneError as e:  # a field only the robot can judge (a link name): this problem is not valid
             tqdm.write(f"error: {e}", file=sys.stderr)
             continue
+        except ValueError as e:  # a robot that pybullet cannot load (its URDF names the file)
+            tqdm.write(f"error: {problem.scene.source}: {e}", file=sys.stderr)
+            continue
         if report.valid:
             counts[problem.set][0] += 1
         else:

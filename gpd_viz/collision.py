@@ -148,9 +148,15 @@ class ExactChecker:
         self._upper = self.robot.upper.double().cpu().numpy()
         self.client = pb.connect(pb.DIRECT)
         c = self.client
-        self.body = pb.loadURDF(
-            str(self.robot.urdf), useFixedBase=True, flags=pb.URDF_USE_SELF_COLLISION, physicsClientId=c
-        )
+        try:
+            self.body = pb.loadURDF(
+                str(self.robot.urdf), useFixedBase=True, flags=pb.URDF_USE_SELF_COLLISION, physicsClientId=c
+            )
+        except pb.error:
+            pb.disconnect(physicsClientId=c)
+            raise ValueError(
+                f"{self.robot.urdf}: pybullet cannot load this URDF (a mesh it names may be missing or unreadable)"
+            ) from None
         self._link_names = {-1: pb.getBodyInfo(self.body, physicsClientId=c)[0].decode()}
         parents, joints = {}, {}
         for j in range(pb.getNumJoints(self.body, physicsClientId=c)):

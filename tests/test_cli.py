@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -58,6 +59,22 @@ def test_check_goes_on_past_a_bad_link_and_a_too_deep_file(tmp_path):
     assert code == 1 and out.strip().splitlines()[-2:] == [f"{tmp_path.name}: 1/2 valid", "valid: 1/3"], out + err
     assert f"error: {tmp_path / 'b_link.json'}: goal.link: no link 'nolink'" in err
     assert f"error: {tmp_path / 'c_deep.json'}: invalid JSON: nested too deeply" in err
+    assert "Traceback" not in err
+
+
+def test_check_goes_on_past_a_robot_pybullet_cannot_load(tmp_path):
+    """The Panda's URDF copied without its meshes: pybullet refuses it; check names it and goes on."""
+    import pybullet_data
+
+    from gpd_viz.robot import SPHERES_FILE
+
+    urdf = tmp_path / "panda.urdf"
+    urdf.write_text((Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf").read_text())
+    write(tmp_path, "a_ok.json", VALID)
+    write(tmp_path, "b_meshless.json", dict(VALID, robot={"urdf": str(urdf), "spheres": str(SPHERES_FILE)}))
+    code, out, err = run("check", str(tmp_path))
+    assert code == 1 and out.strip().splitlines()[-1] == "valid: 1/2", out + err
+    assert f"error: {tmp_path / 'b_meshless.json'}: {urdf}: pybullet cannot load this URDF" in err
     assert "Traceback" not in err
 
 
