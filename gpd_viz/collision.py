@@ -252,16 +252,19 @@ class ExactChecker:
             return f"expected {self.robot.dof} joint values, got shape {q.shape}"
         if not np.isfinite(q).all():
             return "joint values are not finite"
-        names = self.robot.joint_names
-        for i, name in enumerate(names):
-            if q[i] < self._lower[i] - LIMIT_TOL or q[i] > self._upper[i] + LIMIT_TOL:
-                return f"joint limit: {name} = {q[i]:.4f} outside [{self._lower[i]:.4f}, {self._upper[i]:.4f}]"
+        outside = np.flatnonzero(~self._joints_inside(q))
+        if len(outside):
+            i, name = int(outside[0]), self.robot.joint_names[int(outside[0])]
+            return f"joint limit: {name} = {q[i]:.4f} outside [{self._lower[i]:.4f}, {self._upper[i]:.4f}]"
         return None
+
+    def _joints_inside(self, samples: np.ndarray) -> np.ndarray:
+        """(..., D) bool: each joint value within its limits, with the tolerance (nan: False)."""
+        return (samples >= self._lower - LIMIT_TOL) & (samples <= self._upper + LIMIT_TOL)
 
     def within_limits(self, samples) -> np.ndarray:
         """(...) bool: which configurations of ``samples`` (..., D) :meth:`limit_violation` passes."""
-        samples = np.asarray(samples, dtype=np.float64)
-        return ((samples >= self._lower - LIMIT_TOL) & (samples <= self._upper + LIMIT_TOL)).all(axis=-1)  # nan: False
+        return self._joints_inside(np.asarray(samples, dtype=np.float64)).all(axis=-1)
 
     def collision(self, q) -> str | None:
         """Why configuration q (D,) collides, or None if it does not. Limits are not checked."""
